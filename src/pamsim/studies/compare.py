@@ -31,17 +31,18 @@ from __future__ import annotations
 import csv
 import io as _io
 import math
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 from pydantic import ValidationError
 
+from pamsim.config_io import read_toml
+from pamsim.io import name_problem
 from pamsim.metrics import (air_drawn, command_rms_rate, saturation_share, step_response)
 from pamsim.params import Params, quantity
 from pamsim.scenarios import (ConfigError, Scenario, describe_error, dump_scenario,
-                              load_scenario, read_config_text, validate_scenario)
+                              load_scenario, resolve_relative, validate_scenario)
 from pamsim.units import normal_litres
 
 COLUMNS = ("controller", "reference", "disturbance", "rmse_deg", "mae_deg", "nrmse_pct",
@@ -87,15 +88,15 @@ def load_compare(path: str | Path) -> list[Run]:
     """Read a comparison file and build (and check) every run; ConfigError names the file."""
     path = Path(path)
     source = str(path)
-    try:
-        data = tomllib.loads(read_config_text(path))
-    except tomllib.TOMLDecodeError as error:
-        raise ConfigError(source, [f"not valid TOML: {error}"]) from None
+    data = read_toml(path)
     try:
         spec = CompareSpec.model_validate(data)
     except ValidationError as error:
         raise ConfigError(source, [describe_error(e, CompareSpec) for e in error.errors()]) \
             from None
+    label_problems = _label_problems(spec)
+    if label_problems:
+        raise ConfigError(source, label_problems)
     base = Scenario()
     if spec.scenario is not None:
         base_path = (path.parent / spec.scenario)
@@ -113,7 +114,7 @@ def load_compare(path: str | Path) -> list[Run]:
             for ref_label, reference in spec.references.items():
                 data = _merge(base_data, changes)
                 data["controller"] = controller
-                data["reference"] = reference
+                data["reference"] = _resolved_reference(reference, path.parent)
                 data["name"] = f"{label}-{ref_label}-{case}"
                 try:
                     scenario = validate_scenario(data, source)
@@ -125,6 +126,42 @@ def load_compare(path: str | Path) -> list[Run]:
     if problems:
         raise ConfigError(source, sorted(set(problems)))
     return runs
+
+
+def _label_problems(spec: CompareSpec) -> list[str]:
+    """Labels name the winners' files: each must be a safe name, and no two
+    (case, reference) pairs may name the same file (compared without case, as
+    macOS and Windows do)."""
+    problems = []
+    for table in ("controllers", "references", "cases"):
+        for label in getattr(spec, table):
+            problem = name_problem(label)
+            if problem is not None:
+                problems.append(f"{table}: the label {problem}")
+    if problems:
+        return problems
+    seen: dict[str, str] = {}
+    for case in spec.cases or {"none": {}}:
+        for reference in spec.references:
+            name = winner_name(case, reference)
+            where = f"cases.{case} / references.{reference}"
+            if name.lower() in seen:
+                problems.append(f"{where}: writes the same winners file {name!r} as "
+                                f"{seen[name.lower()]}; rename one of the labels")
+            seen.setdefault(name.lower(), where)
+    return problems
+
+
+def winner_name(case: str, reference: str) -> str:
+    """The file name of a (case, reference) winner's scenario in ``winners/``."""
+    return f"{case}-{reference}.toml"
+
+
+def _resolved_reference(reference: dict, folder: Path) -> dict:
+    """A reference table whose ``file`` is resolved from the comparison file's folder."""
+    if isinstance(reference, dict) and isinstance(reference.get("file"), str):
+        return {**reference, "file": resolve_relative(reference["file"], folder)}
+    return reference
 
 
 def _batches(runs: list[Run]) -> dict[tuple, list[int]]:
@@ -247,7 +284,7 @@ def plot_compare(rows: list[dict], title: str):
 
 def write_compare(out: str | Path, runs: list[Run], rows: list[dict], title: str) -> list[Path]:
     """``compare.csv``, ``compare.png`` and ``winners/*.toml``, each written atomically."""
-    from pamsim.io import atomic_write_text
+    from pamsim.io import atomic_write_text, inside
     from pamsim.plots import save_figure
 
     out = Path(out)
@@ -259,7 +296,8 @@ def write_compare(out: str | Path, runs: list[Run], rows: list[dict], title: str
                   f"RMSE ({row['rmse_deg']:.4g} deg, NRMSE {row['nrmse_pct']:.4g} %), "
                   f"controller {row['controller']!r}; written by pamsim compare\n")
         text = header + dump_scenario(runs[i].scenario)
-        files.append(atomic_write_text(out / "winners" / f"{case}-{reference}.toml", text))
+        files.append(atomic_write_text(inside(out, "winners", winner_name(case, reference)),
+                                       text))
     return files
 
 
@@ -272,4 +310,4 @@ def check_out(out: str | Path) -> Path:
 
 
 __all__ = ["COLUMNS", "CompareSpec", "Run", "check_out", "compare_csv", "load_compare",
-           "plot_compare", "run_compare", "winners", "write_compare"]
+           "plot_compare", "run_compare", "winner_name", "winners", "write_compare"]
