@@ -29,6 +29,7 @@ from pamsim.identify import (
 from pamsim.identify.cli import parse_holdout_pressures
 from pamsim.identify.static import score
 from pamsim.laws.muscle import chou_hannaford_force, tondu_lopez_force
+from ulps import assert_within_ulps
 from pamsim.laws.static_models import (
     STATIC_LAWS,
     chou_hannaford,
@@ -148,7 +149,9 @@ class TestLawsByHand:
 
 
 class TestAgreeWithSimulatorLaw:
-    """The fitted Tondu-Lopez and Chou-Hannaford are the law the simulator runs, bit for bit."""
+    """The fitted Tondu-Lopez and Chou-Hannaford are the law the simulator runs: the same
+    operations, numpy against numba, so within 4 ulps of the largest force (the compiled
+    path may fuse multiply-adds on one CPU and not on another), slack points exactly."""
 
     GRID_P = np.concatenate([[-2e5, -1.0, 0.0], np.linspace(1e3, 9e5, 37)])
     GRID_EPS = np.concatenate([np.linspace(-0.2, 0.7, 61), [0.2966128, 1.0, 1.5, 2.0]])
@@ -159,15 +162,14 @@ class TestAgreeWithSimulatorLaw:
         p, eps = np.meshgrid(self.GRID_P, self.GRID_EPS)
         ours = tondu_lopez(p, eps, radius, deg * DEG, k)
         simulator = np.vectorize(tondu_lopez_force)(p, eps, radius, deg * DEG, k)
-        np.testing.assert_array_equal(ours, simulator)
+        assert_within_ulps(ours, simulator, ulps=4)
         assert np.count_nonzero(ours) > 0.2 * ours.size  # the grid covers pulling and slack
 
     @pytest.mark.parametrize("deg", [15.0, 20.0, 30.0, 45.0])
     def test_chou_hannaford_equals_muscle(self, deg):
         p, eps = np.meshgrid(self.GRID_P, self.GRID_EPS)
-        np.testing.assert_array_equal(
-            chou_hannaford(p, eps, R0, deg * DEG),
-            np.vectorize(chou_hannaford_force)(p, eps, R0, deg * DEG))
+        assert_within_ulps(chou_hannaford(p, eps, R0, deg * DEG),
+                           np.vectorize(chou_hannaford_force)(p, eps, R0, deg * DEG), ulps=4)
 
     def test_registry_entries_are_these_laws(self):
         p, eps = 3e5, np.linspace(0, 0.3, 31)

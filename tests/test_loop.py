@@ -119,11 +119,12 @@ def test_the_table_controller_replays_a_closed_loop_exactly():
 # --- plant: two valves, two muscles, dead band, loads -----------------------------------------
 
 def test_a_mirrored_pair_of_3_3_valves_is_the_5_3_valve():
-    """u = (c, -c) on two 3/3 valves opens the same paths as c on the 5/3 valve."""
+    """u = (c, -c) on two 3/3 valves opens the same paths as c on the 5/3 valve (other
+    branches of the compiled valve law: equal to rounding, not bit for bit)."""
     five = simulate(KneeParams(), PIDParams(), SineReference(), **SHORT)
     pair = simulate(KneeParams(valve=ValveParams(layout="3/3-pair")), PIDParams(),
                     SineReference(), **SHORT)
-    np.testing.assert_array_equal(pair.states, five.states)
+    np.testing.assert_allclose(pair.states, five.states, rtol=1e-10, atol=1e-12)
     np.testing.assert_array_equal(pair["command_extensor"], -pair["command"])
     assert "command_extensor" not in five.names
 

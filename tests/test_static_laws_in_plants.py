@@ -24,6 +24,7 @@ from pamsim.plants import rig as rig_plant
 from pamsim.rig import rest_state
 from pamsim.scenarios import ConfigError, parse_scenario
 from pamsim.simulation import equilibrium_state
+from ulps import assert_within_ulps
 
 P_GRID = np.array([-0.5, 0.0, 0.3, 1.0, 2.5, 4.0, 6.5]) * BAR
 EPS_GRID = np.array([-0.02, 0.0, 0.05, 0.12, 0.2, 0.26, 0.31, 0.5])
@@ -44,17 +45,16 @@ def plant_forces(muscle_params: MuscleParams, p_gauge, eps) -> np.ndarray:
 
 
 def test_compiled_laws_equal_the_vectorised_laws(dmsp10_fits):
-    """On pressures and contractions that include slack and sub-atmospheric points; the
-    pressure-dependent k uses exp, whose numpy and libm forms may differ in the last bit."""
+    """On pressures and contractions that include slack and sub-atmospheric points. Two
+    code paths (numba against numpy): the compiled one may fuse multiply-adds, and the
+    pressure-dependent k uses exp, whose numpy and libm forms may differ in the last
+    bit, so they agree to 4 ulps of the largest force on the grid, slack points exactly."""
     for name, fit in dmsp10_fits.items():
         m = MuscleParams(**fit.muscle_fields(0.25))
         expected = fit.law.force(P_GRID[:, None], EPS_GRID[None, :], fit.parameters, fit.radius)
         got = plant_forces(m, P_GRID, EPS_GRID)
         assert np.any(expected == 0.0) and np.any(expected > 0.0), name
-        if name == "tondu-lopez-pressure-k":
-            np.testing.assert_allclose(got, expected, rtol=1e-14, atol=0, err_msg=name)
-        else:
-            np.testing.assert_array_equal(got, expected, err_msg=name)
+        assert_within_ulps(got, expected, ulps=4, err_msg=name)
 
 
 def test_fitted_coefficients_round_trip_through_muscle_params(dmsp10_fits):

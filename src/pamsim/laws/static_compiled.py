@@ -7,7 +7,7 @@ gauge pressure ``p_gauge`` [Pa], the contraction ratio ``eps`` [-], the rest cro
 section ``rest_area = pi r0^2`` [m^2] and the law's coefficients in SI (the braid
 coefficients ``a = 3 / tan^2(alpha0)``, ``b = 1 / sin^2(alpha0)`` precomputed), and
 returns the tensile force [N], clamped at zero where the muscle is slack, with the
-operations of its vectorised form (a test checks that they agree to the last bits).
+operations of its vectorised form (a test checks that they agree to 4 ulps).
 Tondu-Lopez and Chou-Hannaford are
 :func:`pamsim.laws.muscle.tondu_lopez_force_from_coefficients`.
 

@@ -94,7 +94,8 @@ def tondu_lopez(p_gauge, eps, radius: float, braid_angle: float, correction_k: f
     contraction ``eps_max = (1 - sqrt(b / a)) / k`` on (past it the unclamped
     quadratic would rise again, which no muscle does). Computed with the same
     operations as :func:`pamsim.laws.muscle.tondu_lopez_force`, the law the
-    simulator runs, so the two agree to the last bit (a test checks it).
+    simulator runs, so the two agree to a few ulps (a test checks 4 ulps: the compiled
+    form may fuse multiply-adds).
 
     Parameters
     ----------
