@@ -1,6 +1,6 @@
 # Two commands on a fresh machine:
 #   make run   -- create .venv from the package registries, install pamsim, reproduce the paper into results/
-#   make test  -- create .venv, install pamsim with its test tools, run the test suite
+#   make test  -- create .venv, install pamsim with its test tools, lint (ruff), run the test suite
 PYTHON ?= python3
 VENV   := .venv
 BIN    := $(VENV)/bin
@@ -20,6 +20,7 @@ run: $(STAMP)
 	$(BIN)/pamsim paper --out $(OUT)
 
 test: $(STAMP)
+	$(BIN)/ruff check .
 	$(BIN)/python -m pytest -q
 
 docs: $(STAMP)

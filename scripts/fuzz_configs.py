@@ -28,7 +28,6 @@ import contextlib
 import io
 import json
 import math
-import os
 import random
 import re
 import shutil
@@ -71,12 +70,13 @@ def huge_literals(rng: random.Random) -> list[str]:
 
 def field_bounds() -> dict[str, list[tuple]]:
     """Every field name of the scenario, rig and sweep schemas -> its (low, high) bounds."""
+    import typing
+
     from pydantic import BaseModel
 
-    from pamsim.scenarios.rig import RigScenario
     from pamsim.scenarios import Scenario
+    from pamsim.scenarios.rig import RigScenario
     from pamsim.studies.sweep import SweepSpec
-    import typing
 
     out: dict[str, list[tuple]] = collections.defaultdict(list)
     seen = set()
@@ -251,9 +251,9 @@ def make_mutant(rng: random.Random, seed_text: str, bounds: dict) -> Mutant:
 
 def seed_files(work: Path) -> list[tuple[Path, str]]:
     """(folder to write the mutant in, seed text) for every seed."""
-    from pamsim.studies.paper import paper_scenarios
-    from pamsim.scenarios.rig import dump_rig_scenario, paper_rig_scenarios
     from pamsim.scenarios import dump_scenario
+    from pamsim.scenarios.rig import dump_rig_scenario, paper_rig_scenarios
+    from pamsim.studies.paper import paper_scenarios
 
     shutil.copytree(EXAMPLES, work / "examples")
     folder = work / "examples"

@@ -17,8 +17,8 @@ from scipy.integrate import solve_ivp
 
 from pamsim.laws.chamber import pressure_rate
 from pamsim.laws.flow import orifice_mass_flow
-from pamsim.laws.iso6358 import iso6358_mass_flow
 from pamsim.laws.geometry import volume, volume_rate
+from pamsim.laws.iso6358 import iso6358_mass_flow
 from pamsim.laws.muscle import dynamic_force, tondu_lopez_force
 from pamsim.params import RigParams
 from pamsim.rig import checked_supply

@@ -26,19 +26,29 @@ from pydantic import TypeAdapter
 from pamsim import KneeParams, PIDParams, SineReference, TriangleReference, simulate
 from pamsim.app.air import KG_PER_NORMAL_LITRE, air_use
 from pamsim.app.browser import browser_missing
-from pamsim.app.controls import (CONTROLLER_HIDDEN, CONTROLLERS, REFERENCE_KINDS,
-                                 ModelControls, controller_controls, disturbance_controls,
-                                 law_controls, model_at, model_controls, plant_controls,
-                                 reference_controls, simulation_controls)
+from pamsim.app.controls import (
+    CONTROLLER_HIDDEN,
+    CONTROLLERS,
+    REFERENCE_KINDS,
+    ModelControls,
+    controller_controls,
+    disturbance_controls,
+    law_controls,
+    model_at,
+    model_controls,
+    plant_controls,
+    reference_controls,
+    simulation_controls,
+)
+from pamsim.app.session import MAX_SAMPLES, Session, plot_data, problem_target
+from pamsim.cli import EXIT_INPUT, main
 from pamsim.controllers import SCENARIO_CONTROLLERS
 from pamsim.controllers.sliding_mode import SlidingModeParams
 from pamsim.controllers.stiffness import StiffnessParams
 from pamsim.disturbances import Disturbances, TorqueDisturbance
-from pamsim.scenarios import dump_scenario, parse_scenario
-from pamsim.app.session import MAX_SAMPLES, Session, plot_data, problem_target
-from pamsim.cli import EXIT_INPUT, main
-from pamsim.studies.paper import paper_scenarios
 from pamsim.params import SimulationParams
+from pamsim.scenarios import dump_scenario, parse_scenario
+from pamsim.studies.paper import paper_scenarios
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 

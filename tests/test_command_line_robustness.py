@@ -41,8 +41,8 @@ def run_cli(argv):
      EXAMPLES / "data" / "knee_steps_synthetic.csv"],
 ], ids=lambda a: str(a[0]))
 def test_an_out_that_is_a_file_is_refused_before_any_work(tmp_path, monkeypatch, argv):
-    import pamsim.studies.paper
     import pamsim.scenarios
+    import pamsim.studies.paper
 
     def no_work(*args, **kwargs):
         raise AssertionError("the command started its work before checking --out")

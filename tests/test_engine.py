@@ -9,8 +9,17 @@ from hypothesis import strategies as st
 from pamsim.controllers.pid import PID, pid_update
 from pamsim.engine.tableau import TABLEAUS, ButcherTableau
 from pamsim.params import BAR, JointParams, KneeParams, MuscleParams, PIDParams
-from pamsim.plants.knee import (AIR_EXTENSOR, AIR_FLEXOR, N_STATES, OMEGA, P_EXTENSOR, P_FLEXOR,
-                          THETA, outputs_along, pack, rhs)
+from pamsim.plants.knee import (
+    AIR_EXTENSOR,
+    AIR_FLEXOR,
+    OMEGA,
+    P_EXTENSOR,
+    P_FLEXOR,
+    THETA,
+    outputs_along,
+    pack,
+    rhs,
+)
 from pamsim.references import SineReference, SquareReference
 from pamsim.scenarios import Scenario
 from pamsim.simulation import SimulationError, equilibrium_state, simulate

@@ -17,11 +17,16 @@ import numpy as np
 import pytest
 
 from pamsim.cli import main
-from pamsim.identify.dynamic import (fit_dynamic, FIT_PARAMETERS, parse_window)
+from pamsim.identify.dynamic import FIT_PARAMETERS, fit_dynamic, parse_window
+from pamsim.identify.records import load_column_map, parse_column_map, read_mapped_record
+from pamsim.identify.synthetic import (
+    RECORD_COLUMNS,
+    dmsp10_vppm_rig,
+    step_commands,
+    synthetic_rig_record,
+    write_record,
+)
 from pamsim.identify.uncertainty import _interval
-from pamsim.identify.records import (load_column_map, parse_column_map, read_mapped_record)
-from pamsim.identify.synthetic import (RECORD_COLUMNS, dmsp10_vppm_rig, step_commands,
-                                       synthetic_rig_record, write_record)
 from pamsim.rig import simulate_rig
 from pamsim.scenarios.rig import RigScenario, dump_rig_scenario
 

@@ -131,8 +131,8 @@ def test_a_host_that_is_not_python_runs_the_fmu(fmu, tmp_path):
     import shutil
     import subprocess
     import sysconfig
-    import zipfile
     import xml.etree.ElementTree as ET
+    import zipfile
 
     import pamsim
 

@@ -100,8 +100,8 @@ def field_words() -> set[str]:
 
         from pydantic import BaseModel
 
-        from pamsim.scenarios.rig import RigScenario
         from pamsim.scenarios import Scenario
+        from pamsim.scenarios.rig import RigScenario
         from pamsim.studies.sweep import SweepSpec
 
         words: set[str] = set()

@@ -29,7 +29,6 @@ from pamsim.identify import (
 from pamsim.identify.cli import parse_holdout_pressures
 from pamsim.identify.static import score
 from pamsim.laws.muscle import chou_hannaford_force, tondu_lopez_force
-from ulps import assert_within_ulps
 from pamsim.laws.static_models import (
     STATIC_LAWS,
     chou_hannaford,
@@ -39,6 +38,7 @@ from pamsim.laws.static_models import (
     tondu_lopez_elastic,
     tondu_lopez_pressure_k,
 )
+from ulps import assert_within_ulps
 
 DEG = math.pi / 180.0
 BAR = 1.0e5

@@ -15,8 +15,14 @@ ct = pytest.importorskip("control")
 from pamsim.cli import main  # noqa: E402
 from pamsim.controllers.pid import PID, pid_update  # noqa: E402
 from pamsim.interop.analyse import analyse_loop, margins  # noqa: E402
-from pamsim.interop.control import (as_nlsys, closed_loop, linearise, operating_point,  # noqa: E402
-                                    pid_system, single_command)
+from pamsim.interop.control import (  # noqa: E402
+    as_nlsys,
+    closed_loop,
+    linearise,
+    operating_point,
+    pid_system,
+    single_command,
+)
 from pamsim.open_loop import simulate_open_loop  # noqa: E402
 from pamsim.params import KneeParams  # noqa: E402
 from pamsim.plants.knee import STATE_NAMES  # noqa: E402

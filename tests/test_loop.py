@@ -8,7 +8,7 @@ import pytest
 from pamsim.engine import codegen, dispatch
 from pamsim.engine.tableau import TABLEAUS
 from pamsim.open_loop import simulate_open_loop
-from pamsim.params import (BAR, JointParams, KneeParams, MuscleParams, PIDParams, ValveParams)
+from pamsim.params import BAR, JointParams, KneeParams, MuscleParams, PIDParams, ValveParams
 from pamsim.plants import knee
 from pamsim.plants.layout import Layout
 from pamsim.references import SineReference, SquareReference

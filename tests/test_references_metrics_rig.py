@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 
 from pamsim.metrics import max_abs_error, nrmse, rmse, tracking_metrics
-from pamsim.references import GaitReference, SineReference, SquareReference, TriangleReference
 from pamsim.params import RigParams
+from pamsim.references import GaitReference, SineReference, SquareReference, TriangleReference
 from pamsim.rig import paper_rig_tests, simulate_rig
 
 

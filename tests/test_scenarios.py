@@ -17,13 +17,32 @@ import numpy as np
 import pytest
 from pydantic import BaseModel
 
-from pamsim.params import BAR, JointParams, KneeParams, MuscleParams, PIDParams, PneumaticParams
+from pamsim.params import (
+    BAR,
+    JointParams,
+    KneeParams,
+    MuscleParams,
+    PIDParams,
+    PneumaticParams,
+    SimulationParams,
+    StartParams,
+)
 from pamsim.plants.knee import pack
-from pamsim.references import (GaitReference, SineReference, SquareReference, TableReference,
-                               TriangleReference)
-from pamsim.scenarios import (ConfigError, Scenario, dump_scenario, load_scenario,
-                              parameter_rows, parse_scenario)
-from pamsim.params import SimulationParams, StartParams
+from pamsim.references import (
+    GaitReference,
+    SineReference,
+    SquareReference,
+    TableReference,
+    TriangleReference,
+)
+from pamsim.scenarios import (
+    ConfigError,
+    Scenario,
+    dump_scenario,
+    load_scenario,
+    parameter_rows,
+    parse_scenario,
+)
 
 EXAMPLES_DIR = Path(__file__).resolve().parents[1] / "examples"
 EXAMPLES = sorted(EXAMPLES_DIR.glob("*.toml"))
@@ -621,7 +640,6 @@ def _row_params():
     for section, name in ALL_FIELDS:
         if _resolved(section, name) is None:
             continue
-        info = type(SECTIONS[section]).model_fields[name]
         params.append(pytest.param(section, name, id=f"{section}.{name}"))
     return params
 

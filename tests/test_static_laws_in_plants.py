@@ -15,8 +15,7 @@ import pytest
 
 from pamsim import KneeParams, PIDParams, SineReference, simulate
 from pamsim.cli import main
-from pamsim.identify import (FESTO_DMSP_10_250_RADIUS, festo_dmsp_10_250, fit_all_static,
-                             fit_static)
+from pamsim.identify import FESTO_DMSP_10_250_RADIUS, festo_dmsp_10_250, fit_all_static, fit_static
 from pamsim.laws.static_models import STATIC_LAWS
 from pamsim.params import BAR, MuscleParams, RigParams
 from pamsim.plants import knee, muscle

@@ -20,8 +20,16 @@ import pamsim.studies.sweep.run as sweep_module
 from pamsim.cli import EXIT_INPUT, main
 from pamsim.params import PneumaticParams
 from pamsim.scenarios import parse_scenario
-from pamsim.studies.sweep import (RESULTS_FILE, SPEC_FILE, SUMMARY_FILE, FIGURE_FILE, SweepConfigError,
-                          load_sweep, parse_sweep, run_sweep)
+from pamsim.studies.sweep import (
+    FIGURE_FILE,
+    RESULTS_FILE,
+    SPEC_FILE,
+    SUMMARY_FILE,
+    SweepConfigError,
+    load_sweep,
+    parse_sweep,
+    run_sweep,
+)
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 SCENARIO = """\

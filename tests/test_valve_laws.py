@@ -5,9 +5,15 @@ import numpy as np
 import pytest
 
 from pamsim.laws.flow import critical_pressure_ratio, orifice_mass_flow
-from pamsim.laws.iso6358 import (ANR_DENSITY, DM3_PER_S_BAR, effective_area_from_sonic_conductance,
-                                 iso6358_flow_function, iso6358_mass_flow,
-                                 sonic_conductance_from_orifice, volumetric_flow_anr)
+from pamsim.laws.iso6358 import (
+    ANR_DENSITY,
+    DM3_PER_S_BAR,
+    effective_area_from_sonic_conductance,
+    iso6358_flow_function,
+    iso6358_mass_flow,
+    sonic_conductance_from_orifice,
+    volumetric_flow_anr,
+)
 from pamsim.params import KneeParams, PIDParams, ValveParams
 from pamsim.plants.knee import AIR_FLEXOR, P_FLEXOR, VALVE
 from pamsim.references import SineReference, SquareReference

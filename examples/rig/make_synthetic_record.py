@@ -13,8 +13,12 @@ other noise) to validate the fit on. The truth is
 """
 from pathlib import Path
 
-from pamsim.identify.synthetic import (dmsp10_vppm_rig, step_commands, synthetic_rig_record,
-                                       write_record)
+from pamsim.identify.synthetic import (
+    dmsp10_vppm_rig,
+    step_commands,
+    synthetic_rig_record,
+    write_record,
+)
 
 COMMENT = ("SYNTHETIC record made by pamsim (examples/rig/make_synthetic_record.py), not "
            "measured.\nDMSP-10-250 on a VPPM-class regulator (pamsim.identify.synthetic."

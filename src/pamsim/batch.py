@@ -17,8 +17,12 @@ import numba
 import numpy as np
 
 from pamsim.engine.dispatch import kernel
-from pamsim.params import (DEFAULT_DURATION_S, DEFAULT_PRESSURE_MARGIN, DEFAULT_TIME_STEP_S,
-                           StartParams)
+from pamsim.params import (
+    DEFAULT_DURATION_S,
+    DEFAULT_PRESSURE_MARGIN,
+    DEFAULT_TIME_STEP_S,
+    StartParams,
+)
 from pamsim.plants.knee import FAILURES, N_INPUTS, N_STATES
 from pamsim.simulation import prepare_closed_loop, resolve_method
 

@@ -23,9 +23,13 @@ from pamsim.engine.tableau import ButcherTableau
 from pamsim.params import DEFAULT_PRESSURE_MARGIN, DEFAULT_TIME_STEP_S, KneeParams, StartParams
 from pamsim.plants.knee import N_STATES, STATE_NAMES, pack
 from pamsim.result import SimulationResult
-from pamsim.simulation import (PreparedRun, equilibrium_state, no_disturbances, run_prepared,
-                               steps_of)
-
+from pamsim.simulation import (
+    PreparedRun,
+    equilibrium_state,
+    no_disturbances,
+    run_prepared,
+    steps_of,
+)
 
 #: An open-loop run is a :class:`~pamsim.result.SimulationResult` without a reference.
 OpenLoopResult = SimulationResult

@@ -9,8 +9,15 @@ import numpy as np
 
 from pamsim.io import atomic_write
 from pamsim.metrics import TrackingMetrics, tracking_metrics
-from pamsim.plants.knee import (OUTPUT_NAMES, OUTPUT_UNITS, STATE_NAMES, STATE_UNITS,
-                                THREE_THREE_PAIR, VALVE_LAYOUT, outputs_along)
+from pamsim.plants.knee import (
+    OUTPUT_NAMES,
+    OUTPUT_UNITS,
+    STATE_NAMES,
+    STATE_UNITS,
+    THREE_THREE_PAIR,
+    VALVE_LAYOUT,
+    outputs_along,
+)
 
 _EXTRA_UNITS = {"time": "s", "command": "-", "command_extensor": "-", "reference": "rad",
                 "error": "rad"}

@@ -25,8 +25,8 @@ from scipy.optimize import brentq
 
 from pamsim.controllers import table
 from pamsim.params import BAR, PneumaticParams
-from pamsim.plants import rig as plant
 from pamsim.params.rig import RigParams
+from pamsim.plants import rig as plant
 from pamsim.simulation import PreparedRun, SimulationError, run_prepared, steps_of
 
 #: The paper's NRMSE [%] of its model against its measurements (Section III, Figs. 2-3),

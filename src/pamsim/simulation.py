@@ -11,22 +11,37 @@ import functools
 import importlib
 import math
 import time as _time
+from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
-
-from dataclasses import dataclass
 
 from pamsim.controllers import CONTROLLERS
 from pamsim.engine import oracle
 from pamsim.engine.dispatch import kernel
 from pamsim.engine.tableau import TABLEAUS, ButcherTableau
 from pamsim.laws.joint import gravity_torque
-from pamsim.params import (BAR, DEFAULT_DURATION_S, DEFAULT_PRESSURE_MARGIN, DEFAULT_TIME_STEP_S,
-                           KneeParams, PIDParams, StartParams)
+from pamsim.params import (
+    BAR,
+    DEFAULT_DURATION_S,
+    DEFAULT_PRESSURE_MARGIN,
+    DEFAULT_TIME_STEP_S,
+    KneeParams,
+    PIDParams,
+    StartParams,
+)
 from pamsim.plants import knee
-from pamsim.plants.knee import (N_STATES, P_EXTENSOR, P_FLEXOR, STATE_NAMES,
-                                STATE_UNITS, THETA, contractions, pack, static_force_gain)
+from pamsim.plants.knee import (
+    N_STATES,
+    P_EXTENSOR,
+    P_FLEXOR,
+    STATE_NAMES,
+    STATE_UNITS,
+    THETA,
+    contractions,
+    pack,
+    static_force_gain,
+)
 from pamsim.references import reference_rows
 from pamsim.result import SimulationResult
 

@@ -150,9 +150,8 @@ class PageDriver:
 
     def type_number(self, path: str, value) -> None:
         """Type ``value`` into the number box of scenario field ``path`` and press Enter."""
-        from selenium.webdriver.common.keys import Keys
-
         from selenium.webdriver.common.action_chains import ActionChains
+        from selenium.webdriver.common.keys import Keys
 
         box = self.element(f"input:{path}")
         box.click()

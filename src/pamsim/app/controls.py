@@ -23,13 +23,23 @@ from typing import Literal, get_args
 from pydantic import BaseModel
 
 from pamsim.controllers import SCENARIO_CONTROLLERS
-from pamsim.disturbances import (PayloadChange, SensorModel, SupplyChange, TorqueDisturbance,
-                                 ValveDelay)
+from pamsim.disturbances import (
+    PayloadChange,
+    SensorModel,
+    SupplyChange,
+    TorqueDisturbance,
+    ValveDelay,
+)
 from pamsim.params import STATIC_LAW_FIELDS, Params, SimulationParams, quantity
 from pamsim.params.base import field_bounds as bounds
 from pamsim.params.base import field_owner
-from pamsim.references import (GaitReference, SineReference, SquareReference, TableReference,
-                               TriangleReference)
+from pamsim.references import (
+    GaitReference,
+    SineReference,
+    SquareReference,
+    TableReference,
+    TriangleReference,
+)
 from pamsim.scenarios import Scenario, field_range
 
 #: Reference shapes a user may pick. ``table`` is offered only when the scenario the page was

@@ -34,18 +34,49 @@ import numpy as np
 from bokeh.document import Document, without_document_lock
 from bokeh.events import RangesUpdate
 from bokeh.layouts import column, gridplot, row
-from bokeh.models import (Button, ColumnDataSource, CustomJS, DataRange1d, Div, NumericInput,
-                          Range1d, Select, Slider)
+from bokeh.models import (
+    Button,
+    ColumnDataSource,
+    CustomJS,
+    DataRange1d,
+    Div,
+    NumericInput,
+    Range1d,
+    Select,
+    Slider,
+)
 from bokeh.plotting import figure
 
-from pamsim.app.controls import (CONTROLLERS, LAW_FIELDS, LAYOUT_PATH, STATIC_LAW_PATH,
-                                 TORQUE_FIELDS, NumberControl, choices, controller_controls,
-                                 disturbance_controls, law_controls, law_fields_used, model_at,
-                                 model_controls,
-                                 plant_controls, reference_controls, reference_fields,
-                                 REFERENCE_KINDS, simulation_controls)
-from pamsim.app.session import (PANELS, PINNED_COLOUR, PLOT_COLUMNS, Outcome, Session,
-                                plot_columns, plot_data, problem_target)
+from pamsim.app.controls import (
+    CONTROLLERS,
+    LAW_FIELDS,
+    LAYOUT_PATH,
+    REFERENCE_KINDS,
+    STATIC_LAW_PATH,
+    TORQUE_FIELDS,
+    NumberControl,
+    choices,
+    controller_controls,
+    disturbance_controls,
+    law_controls,
+    law_fields_used,
+    model_at,
+    model_controls,
+    plant_controls,
+    reference_controls,
+    reference_fields,
+    simulation_controls,
+)
+from pamsim.app.session import (
+    PANELS,
+    PINNED_COLOUR,
+    PLOT_COLUMNS,
+    Outcome,
+    Session,
+    plot_columns,
+    plot_data,
+    problem_target,
+)
 from pamsim.app.summary import SummaryBox
 from pamsim.scenarios import Scenario
 

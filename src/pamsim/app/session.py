@@ -22,15 +22,24 @@ import numpy as np
 from pydantic import ValidationError
 
 from pamsim.app.air import AirUse, air_use
-from pamsim.app.controls import (CONTROLLERS, LAW_FIELDS, MODEL_ENTRIES, REFERENCE_KINDS,
-                                 STATIC_LAW_PATH, ModelControls, assign, law_fields_used,
-                                 lookup, model_entry, set_model_entry)
+from pamsim.app.controls import (
+    CONTROLLERS,
+    LAW_FIELDS,
+    MODEL_ENTRIES,
+    REFERENCE_KINDS,
+    STATIC_LAW_PATH,
+    ModelControls,
+    assign,
+    law_fields_used,
+    lookup,
+    model_entry,
+    set_model_entry,
+)
 from pamsim.metrics import TrackingMetrics
 from pamsim.params import BAR, STATIC_LAW_FIELDS, MuscleParams
 from pamsim.preflight import preflight
 from pamsim.result import SimulationResult
-from pamsim.scenarios import (ConfigError, Scenario, describe_error, dump_scenario,
-                              validate_scenario)
+from pamsim.scenarios import ConfigError, Scenario, describe_error, dump_scenario, validate_scenario
 from pamsim.simulation import SimulationError
 
 #: Largest run the page simulates: control samples and physics steps. Beyond them a run takes

@@ -75,8 +75,8 @@ def _cmd_check(args) -> int:
 
 
 def _cmd_defaults(args) -> int:
-    from pamsim.studies.paper import paper_scenarios
     from pamsim.scenarios import dump_scenario
+    from pamsim.studies.paper import paper_scenarios
 
     sys.stdout.write(dump_scenario(paper_scenarios()[args.reference]))
     return 0
@@ -299,8 +299,11 @@ def build_parser() -> argparse.ArgumentParser:
     add_fit_static_parser(sub)
     from pamsim.cli.sweep import add_sweep_parser
     add_sweep_parser(sub)
-    from pamsim.identify.dynamic_cli import (add_fit_dynamic_parser, add_replay_parser,
-                                             add_rig_parser)
+    from pamsim.identify.dynamic_cli import (
+        add_fit_dynamic_parser,
+        add_replay_parser,
+        add_rig_parser,
+    )
     add_fit_dynamic_parser(sub)
     add_rig_parser(sub)
     add_replay_parser(sub)
@@ -335,10 +338,9 @@ def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``pamsim`` command."""
     parser = build_parser()
     args = parser.parse_args(argv)
+    from pamsim.compile_notice import compile_notice
     from pamsim.scenarios import ConfigError
     from pamsim.simulation import SimulationError
-
-    from pamsim.compile_notice import compile_notice
 
     try:
         out = getattr(args, "out", None)

@@ -21,8 +21,15 @@ from typing import Annotated, Union
 
 from pydantic import Field
 
-from pamsim.controllers import (adaptive, feedforward, pid, sliding_mode, stiffness, table,
-                                velocity_ff)
+from pamsim.controllers import (
+                                adaptive,
+                                feedforward,
+                                pid,
+                                sliding_mode,
+                                stiffness,
+                                table,
+                                velocity_ff,
+)
 from pamsim.controllers.pid import PID, pid_update
 
 #: Controller modules by kind.

@@ -64,13 +64,12 @@ from typing import ClassVar, Literal
 
 import numpy as np
 from numba import njit
+from pydantic import model_validator
 
 from pamsim.controllers import sliding_mode
 from pamsim.controllers.inverse import measured_pressure_sum
 from pamsim.controllers.sliding_mode import sliding_command
-from pydantic import model_validator
-
-from pamsim.params import tables_start_from_defaults, Params, SampleRateOfTable, quantity
+from pamsim.params import Params, SampleRateOfTable, quantity, tables_start_from_defaults
 from pamsim.plants.knee import GRAVITY, SHANK_LENGTH
 
 KIND = "adaptive"

@@ -24,14 +24,23 @@ from typing import ClassVar, Literal
 
 import numpy as np
 from numba import njit
-
-from pamsim.controllers.inverse import (feedforward, five_three_command, measured_pressure_sum,
-                                        write_commands)
-from pamsim.controllers.pid import N_GAINS, PID, SAMPLE_PERIOD, U_MAX, U_MIN, pid_update
 from pydantic import model_validator
 
-from pamsim.params import (tables_start_from_defaults, BAR, Params, PIDParams,
-                           SampleRateOfTable, quantity)
+from pamsim.controllers.inverse import (
+    feedforward,
+    five_three_command,
+    measured_pressure_sum,
+    write_commands,
+)
+from pamsim.controllers.pid import N_GAINS, PID, SAMPLE_PERIOD, U_MAX, U_MIN, pid_update
+from pamsim.params import (
+    BAR,
+    Params,
+    PIDParams,
+    SampleRateOfTable,
+    quantity,
+    tables_start_from_defaults,
+)
 from pamsim.plants.knee import PAYLOAD, THREE_THREE_PAIR, VALVE_LAYOUT
 
 KIND = "pid-feedforward"

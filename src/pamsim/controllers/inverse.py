@@ -26,12 +26,39 @@ from numba import njit
 
 from pamsim.laws.geometry import volume_from_coefficients, volume_rate_from_coefficients
 from pamsim.laws.muscle import friction_force
-from pamsim.plants.knee import (CORRECTION_K, COS2, COULOMB, DEAD_BAND, EPS0, EXTENSOR, EXTERNAL_TORQUE,
-                                FLEXOR, GAS_CONSTANT, GRAVITY, INERTIA, P_ATM, P_EXTENSOR,
-                                P_FLEXOR, POLYTROPIC, PULLEY_RADIUS, RATE_WIDTH, REST_AREA,
-                                REST_LENGTH, SHANK_LENGTH, SHANK_MASS, TEMPERATURE, TL_A, TL_B,
-                                THREE_THREE_PAIR, VALVE, VALVE_2, VALVE_LAYOUT, VISCOUS,
-                                VOLUME_SCALE, muscle_flows)
+from pamsim.plants.knee import (
+    CORRECTION_K,
+    COS2,
+    COULOMB,
+    DEAD_BAND,
+    EPS0,
+    EXTENSOR,
+    EXTERNAL_TORQUE,
+    FLEXOR,
+    GAS_CONSTANT,
+    GRAVITY,
+    INERTIA,
+    P_ATM,
+    P_EXTENSOR,
+    P_FLEXOR,
+    POLYTROPIC,
+    PULLEY_RADIUS,
+    RATE_WIDTH,
+    REST_AREA,
+    REST_LENGTH,
+    SHANK_LENGTH,
+    SHANK_MASS,
+    TEMPERATURE,
+    THREE_THREE_PAIR,
+    TL_A,
+    TL_B,
+    VALVE,
+    VALVE_2,
+    VALVE_LAYOUT,
+    VISCOUS,
+    VOLUME_SCALE,
+    muscle_flows,
+)
 
 
 @njit(cache=True, error_model="numpy")

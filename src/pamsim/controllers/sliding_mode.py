@@ -30,8 +30,12 @@ from typing import Literal
 import numpy as np
 from numba import njit
 
-from pamsim.controllers.inverse import (feedforward, five_three_command, measured_pressure_sum,
-                                        write_commands)
+from pamsim.controllers.inverse import (
+    feedforward,
+    five_three_command,
+    measured_pressure_sum,
+    write_commands,
+)
 from pamsim.params import Params, SampleRate, quantity
 from pamsim.plants.knee import PAYLOAD, THREE_THREE_PAIR, VALVE_LAYOUT
 

@@ -34,12 +34,30 @@ from typing import Literal
 import numpy as np
 from numba import njit
 
-from pamsim.controllers.inverse import (_gain, _gain_slope, force_difference, needed_flows,
-                                        openings_for_flows, write_commands)
+from pamsim.controllers.inverse import (
+    _gain,
+    _gain_slope,
+    force_difference,
+    needed_flows,
+    openings_for_flows,
+    write_commands,
+)
 from pamsim.params import Params, SampleRate, quantity
-from pamsim.plants.knee import (EPS0, EXTENSOR, FLEXOR, GRAVITY, P_ATM, P_SUPPLY, PAYLOAD,
-                                PULLEY_RADIUS, REST_LENGTH, SHANK_LENGTH, SHANK_MASS,
-                                THREE_THREE_PAIR, VALVE_LAYOUT)
+from pamsim.plants.knee import (
+    EPS0,
+    EXTENSOR,
+    FLEXOR,
+    GRAVITY,
+    P_ATM,
+    P_SUPPLY,
+    PAYLOAD,
+    PULLEY_RADIUS,
+    REST_LENGTH,
+    SHANK_LENGTH,
+    SHANK_MASS,
+    THREE_THREE_PAIR,
+    VALVE_LAYOUT,
+)
 
 KIND = "stiffness"
 TUNABLE = ("pressure_bandwidth_hz",)

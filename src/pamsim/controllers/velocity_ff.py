@@ -17,11 +17,10 @@ from typing import ClassVar, Literal
 
 import numpy as np
 from numba import njit
-
-from pamsim.controllers.pid import N_GAINS, PID, SAMPLE_PERIOD, U_MAX, U_MIN, pid_update
 from pydantic import model_validator
 
-from pamsim.params import tables_start_from_defaults, Params, PIDParams, SampleRateOfTable, quantity
+from pamsim.controllers.pid import N_GAINS, PID, SAMPLE_PERIOD, U_MAX, U_MIN, pid_update
+from pamsim.params import Params, PIDParams, SampleRateOfTable, quantity, tables_start_from_defaults
 
 KIND = "pid-velocity-ff"
 TUNABLE = ("pid.kp_per_rad", "pid.ki_per_rad_s", "pid.kd_s_per_rad", "velocity_gain_s_per_rad")

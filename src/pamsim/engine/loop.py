@@ -34,8 +34,17 @@ from numba import njit, prange
 # <bindings>
 from pamsim.controllers.pid import update as controller_update
 from pamsim.engine.stepper import rk_step as step
-from pamsim.plants.knee import (N_INPUTS, N_MEASUREMENTS, N_STATES, TRACKED, TRACKED_SCALE,
-                                check_state, constrain, measure_into)
+from pamsim.plants.knee import (
+    N_INPUTS,
+    N_MEASUREMENTS,
+    N_STATES,
+    TRACKED,
+    TRACKED_SCALE,
+    check_state,
+    constrain,
+    measure_into,
+)
+
 # </bindings>
 
 

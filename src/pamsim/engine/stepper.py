@@ -14,6 +14,7 @@ from numba import njit
 
 # <bindings>
 from pamsim.plants.knee import N_STATES, rhs_into
+
 # </bindings>
 
 

@@ -19,8 +19,7 @@ except ImportError:  # pragma: no cover - depends on the installation
     raise ImportError("pamsim.envs needs gymnasium: install pamsim with its gym extra, "
                       "pip install -e '.[gym]' from a clone") from None
 
-from pamsim.envs.knee_tracking import (KneeTracking, KneeTrackingVector, PIDPolicy,
-                                       TrackingTask)
+from pamsim.envs.knee_tracking import KneeTracking, KneeTrackingVector, PIDPolicy, TrackingTask
 from pamsim.envs.randomization import PlantRandomization
 
 ENV_ID = "pamsim/KneeTracking-v0"

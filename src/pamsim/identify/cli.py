@@ -29,6 +29,7 @@ STATIC_LAW_NAMES = ("chou-hannaford", "tondu-lopez", "tondu-lopez-elastic",
                     "tondu-lopez-pressure-k", "reynolds")
 
 from pamsim.units import BAR
+
 MAX_RADIUS_MM = 100.0  # the bound of MuscleParams.radius_mm
 
 

@@ -57,6 +57,7 @@ from pathlib import Path
 import numpy as np
 
 from pamsim.units import BAR
+
 ATMOSPHERE = 101325.0  # Pa
 
 REQUIRED_COLUMNS = ("L_m", "L_nominal_m", "p_gauge_Pa", "F_N")

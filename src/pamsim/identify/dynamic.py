@@ -70,12 +70,29 @@ from dataclasses import dataclass, field
 import numpy as np
 
 # the experiments, the uncertainty and the figure, importable from here as well
-from pamsim.identify.experiments import (FIT_PARAMETERS, START_SAMPLES, FitParameter,
-                                         KneeExperiment, RigExperiment, Signal, Window,
-                                         _Experiment, experiment_for, parse_window)
-from pamsim.identify.uncertainty import (NOT_IDENTIFIABLE_FACTOR, POORLY_DETERMINED_FACTOR,
-                                         SINGULAR_TOLERANCE, _covariance, _determination,
-                                         _from_z, _interval, _to_z, interval)
+from pamsim.identify.experiments import (
+    FIT_PARAMETERS,
+    START_SAMPLES,
+    FitParameter,
+    KneeExperiment,
+    RigExperiment,
+    Signal,
+    Window,
+    _Experiment,
+    experiment_for,
+    parse_window,
+)
+from pamsim.identify.uncertainty import (
+    NOT_IDENTIFIABLE_FACTOR,
+    POORLY_DETERMINED_FACTOR,
+    SINGULAR_TOLERANCE,
+    _covariance,
+    _determination,
+    _from_z,
+    _interval,
+    _to_z,
+    interval,
+)
 from pamsim.params import BAR
 from pamsim.plots.identify import plot_dynamic_fit
 

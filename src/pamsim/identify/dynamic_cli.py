@@ -181,8 +181,8 @@ def run_replay(args) -> int:
 
 def load_any_scenario(path):
     """A rig scenario if the file has a ``[rig]`` table, else a knee scenario."""
-    from pamsim.scenarios.rig import is_rig_scenario_file, load_rig_scenario
     from pamsim.scenarios import load_scenario
+    from pamsim.scenarios.rig import is_rig_scenario_file, load_rig_scenario
 
     return load_rig_scenario(path) if is_rig_scenario_file(path) else load_scenario(path)
 
@@ -193,8 +193,13 @@ def _status_text(parameter) -> str:
 
 def run_fit_dynamic(args) -> int:
     """Handler of ``pamsim fit-dynamic``: fit, then write the three files."""
-    from pamsim.identify.dynamic import (PAPER_BAND_PCT, fit_dynamic, parse_fit_names,
-                                         parse_window, plot_dynamic_fit)
+    from pamsim.identify.dynamic import (
+        PAPER_BAND_PCT,
+        fit_dynamic,
+        parse_fit_names,
+        parse_window,
+        plot_dynamic_fit,
+    )
     from pamsim.io import atomic_write_text
     from pamsim.plots import save_figure
     from pamsim.rig import PAPER_NRMSE_PCT

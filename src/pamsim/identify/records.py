@@ -48,8 +48,13 @@ from pathlib import Path
 
 import numpy as np
 
-from pamsim.identify.timeseries import (TimeSeries, _column_floats, _line_list, _read_rows,
-                                        checked_timeseries)
+from pamsim.identify.timeseries import (
+    TimeSeries,
+    _column_floats,
+    _line_list,
+    _read_rows,
+    checked_timeseries,
+)
 from pamsim.units import BAR
 
 TIME_UNITS = {"s": 1.0, "ms": 1.0e-3}

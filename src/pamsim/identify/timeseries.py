@@ -64,8 +64,8 @@ from pathlib import Path
 import numpy as np
 
 from pamsim.identify.data import check_lengths
-
 from pamsim.units import BAR
+
 ATMOSPHERE = 1.0e5       # Pa: a muscle record has some pressure above this (it pulls only above it)
 HALF_ATMOSPHERE = 0.5e5   # Pa: an absolute muscle pressure below this is a gauge reading
 MAX_PRESSURE = 25.0e5     # Pa: above the largest supply pamsim accepts (20 bar) with margin

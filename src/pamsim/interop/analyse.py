@@ -31,15 +31,20 @@ import io
 import math
 from dataclasses import dataclass
 
+import control as ct
 import numpy as np
 from scipy.optimize import brentq
 
-import control as ct
-
-from pamsim.studies import analysis
-from pamsim.interop.control import (INPUT, closed_loop, linearise, operating_point,
-                                    pid_system, single_command)
+from pamsim.interop.control import (
+    INPUT,
+    closed_loop,
+    linearise,
+    operating_point,
+    pid_system,
+    single_command,
+)
 from pamsim.params import BAR
+from pamsim.studies import analysis
 
 #: The two friction models, in report order: (key of the linearisation, description).
 REGIMES = {

@@ -70,8 +70,13 @@ def run_analyse_command(args) -> int:
                          "pamsim analyse studies the PID loop (kind = \"pid\"); for the plant "
                          "alone, see pamsim.interop.control.linearise")
     try:
-        from pamsim.interop.analyse import analyse_loop, bode_figure, pole_figure, png_bytes, \
-            summary_lines
+        from pamsim.interop.analyse import (
+            analyse_loop,
+            bode_figure,
+            png_bytes,
+            pole_figure,
+            summary_lines,
+        )
     except ImportError as error:
         raise ValueError(f"pamsim analyse needs python-control ({error}); install it with "
                          "pip install -e '.[control]'") from None

@@ -50,15 +50,35 @@ except ImportError as error:  # pragma: no cover - depends on the environment
     raise ImportError("pamsim.interop.control needs python-control: pip install -e "
                       "'.[control]' from a clone of pamsim (or pip install control)") from error
 
-from pamsim.studies import analysis
-from pamsim.studies.analysis import (EXTERNAL_TORQUE_INPUT, INPUT_UNITS, OUTPUT_UNITS, OUTPUTS,
-                             PAIR_COMMANDS, VALVE_COMMAND, Coulomb, ValveSides, input_names)
 from pamsim.controllers.pid import PID
 from pamsim.params import KneeParams, PIDParams, StartParams
-from pamsim.plants.knee import (EXTERNAL_TORQUE, N_INPUTS, N_OUTPUTS, N_STATES, OUTPUT_NAMES,
-                                STATE_NAMES, STATE_UNITS, VALVE, VALVE_2, outputs_into, pack,
-                                rhs_into)
+from pamsim.plants.knee import (
+    EXTERNAL_TORQUE,
+    N_INPUTS,
+    N_OUTPUTS,
+    N_STATES,
+    OUTPUT_NAMES,
+    STATE_NAMES,
+    STATE_UNITS,
+    VALVE,
+    VALVE_2,
+    outputs_into,
+    pack,
+    rhs_into,
+)
 from pamsim.simulation import SimulationError, equilibrium_state
+from pamsim.studies import analysis
+from pamsim.studies.analysis import (
+    EXTERNAL_TORQUE_INPUT,
+    INPUT_UNITS,
+    OUTPUT_UNITS,
+    OUTPUTS,
+    PAIR_COMMANDS,
+    VALVE_COMMAND,
+    Coulomb,
+    ValveSides,
+    input_names,
+)
 
 #: The PID's output: the 5/3 valve's command, or the pair's, mirrored (:func:`single_command`).
 INPUT = VALVE_COMMAND

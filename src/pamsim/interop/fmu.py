@@ -46,6 +46,7 @@ import shutil
 import sys
 import tempfile
 from pathlib import Path
+from xml.etree.ElementTree import Element, SubElement
 
 import numba
 import numpy as np
@@ -53,7 +54,6 @@ from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Real
 from pythonfmu.builder import FmuBuilder
 from pythonfmu.default_experiment import DefaultExperiment
 from pythonfmu.enums import Fmi2Initial, Fmi2Status
-from xml.etree.ElementTree import Element, SubElement
 
 from pamsim import __version__
 from pamsim.controllers import table

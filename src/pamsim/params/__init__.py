@@ -19,12 +19,31 @@ Every set is importable from here; they live in :mod:`pamsim.params.base` (:clas
 """
 from __future__ import annotations
 
-from pamsim.params.base import (Params, SampleRate, SampleRateOfTable, quantity,
-                                tables_start_from_defaults)
-from pamsim.params.knee import (STATIC_LAW_FIELDS, TUNING, JointParams, KneeParams, MuscleParams,
-                                PIDParams, PneumaticParams, ValveParams, iso6358_ratio_problem)
-from pamsim.params.simulation import (DEFAULT_DURATION_S, DEFAULT_PRESSURE_MARGIN,
-                                      DEFAULT_TIME_STEP_S, SimulationParams, StartParams)
+from pamsim.params.base import (
+    Params,
+    SampleRate,
+    SampleRateOfTable,
+    quantity,
+    tables_start_from_defaults,
+)
+from pamsim.params.knee import (
+    STATIC_LAW_FIELDS,
+    TUNING,
+    JointParams,
+    KneeParams,
+    MuscleParams,
+    PIDParams,
+    PneumaticParams,
+    ValveParams,
+    iso6358_ratio_problem,
+)
+from pamsim.params.simulation import (
+    DEFAULT_DURATION_S,
+    DEFAULT_PRESSURE_MARGIN,
+    DEFAULT_TIME_STEP_S,
+    SimulationParams,
+    StartParams,
+)
 from pamsim.units import BAR  # noqa: F401  (re-exported: pamsim.params.BAR)
 
 

@@ -12,7 +12,6 @@ from pydantic import BaseModel, model_validator
 from pamsim.params.base import Params, SampleRate, quantity
 from pamsim.units import BAR
 
-
 #: Each static law's coefficients (its :class:`~pamsim.laws.static_models.StaticLaw`
 #: parameters, in order) and the :class:`MuscleParams` field that holds each.
 STATIC_LAW_FIELDS = {

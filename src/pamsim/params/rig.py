@@ -18,8 +18,7 @@ from typing import Literal
 from pydantic import Field, model_validator
 
 from pamsim.params.base import Params, quantity
-from pamsim.params.knee import (MuscleParams, PneumaticParams, ValveParams,
-                                iso6358_ratio_problem)
+from pamsim.params.knee import MuscleParams, PneumaticParams, ValveParams, iso6358_ratio_problem
 from pamsim.units import BAR, MM
 
 

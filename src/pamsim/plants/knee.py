@@ -39,8 +39,11 @@ from numba import njit
 
 from pamsim.laws.chamber import pressure_rate
 from pamsim.laws.flow import flow_constants, orifice_mass_flow_from_constants
-from pamsim.laws.geometry import (volume_coefficients, volume_from_coefficients,
-                                  volume_rate_from_coefficients)
+from pamsim.laws.geometry import (
+    volume_coefficients,
+    volume_from_coefficients,
+    volume_rate_from_coefficients,
+)
 from pamsim.laws.iso6358 import iso6358_mass_flow
 from pamsim.laws.joint import loaded_joint_acceleration
 from pamsim.laws.muscle import braid_coefficients, dynamic_force_from_static, friction_force

@@ -14,12 +14,22 @@ import math
 
 from numba import njit
 
-from pamsim.laws.geometry import (volume_coefficients, volume_from_coefficients,
-                                  volume_rate_from_coefficients)
-from pamsim.laws.muscle import (braid_coefficients, dynamic_force_from_static, friction_force,
-                                tondu_lopez_force_from_coefficients)
-from pamsim.laws.static_compiled import (reynolds_force, tondu_lopez_elastic_force,
-                                         tondu_lopez_pressure_k_force)
+from pamsim.laws.geometry import (
+    volume_coefficients,
+    volume_from_coefficients,
+    volume_rate_from_coefficients,
+)
+from pamsim.laws.muscle import (
+    braid_coefficients,
+    dynamic_force_from_static,
+    friction_force,
+    tondu_lopez_force_from_coefficients,
+)
+from pamsim.laws.static_compiled import (
+    reynolds_force,
+    tondu_lopez_elastic_force,
+    tondu_lopez_pressure_k_force,
+)
 from pamsim.params import MuscleParams
 from pamsim.plants.layout import Layout
 

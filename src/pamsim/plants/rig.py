@@ -53,20 +53,27 @@ import math
 import numpy as np
 from numba import njit
 
+from pamsim.laws.bouc_wen import bouc_wen_rate
 from pamsim.laws.chamber import pressure_rate
+from pamsim.laws.creep import creep_rate
 from pamsim.laws.flow import flow_constants, orifice_mass_flow_from_constants
 from pamsim.laws.iso6358 import iso6358_mass_flow
-from pamsim.laws.bouc_wen import bouc_wen_rate
-from pamsim.laws.creep import creep_rate
 from pamsim.laws.maxwell_slip import clamp_element, element_parameters, element_rate
+from pamsim.laws.muscle import dynamic_force_from_static
 from pamsim.laws.regulator import pilot_rate, regulator_mass_flow, set_pressure
 from pamsim.laws.valve import dead_band_opening, three_way_openings
 from pamsim.params import PneumaticParams, ValveParams
-from pamsim.plants.layout import Layout
-from pamsim.plants.muscle import (MUSCLE, REST_LENGTH, derive_muscle, friction, muscle_volume,
-                                  muscle_volume_rate, static_force)
-from pamsim.laws.muscle import dynamic_force_from_static
 from pamsim.params.rig import CreepParams, HysteresisParams, RegulatorParams, RigParams
+from pamsim.plants.layout import Layout
+from pamsim.plants.muscle import (
+    MUSCLE,
+    REST_LENGTH,
+    derive_muscle,
+    friction,
+    muscle_volume,
+    muscle_volume_rate,
+    static_force,
+)
 
 KIND = "rig"
 #: Elements of the Maxwell-slip hysteresis (a compile-time constant of the state vector).

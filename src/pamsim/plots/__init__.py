@@ -8,7 +8,6 @@ from __future__ import annotations
 import numpy as np
 
 from pamsim.io import atomic_write
-
 from pamsim.units import BAR
 
 

@@ -27,13 +27,28 @@ from pathlib import Path
 import numpy as np
 from pydantic import BaseModel, ValidationError, model_validator
 
+from pamsim.config_io import (
+    MAX_DESCRIPTION_LENGTH,
+    MAX_NAME_LENGTH,
+    MAX_PATH_LENGTH,
+    ConfigError,
+    parse_toml,
+    read_config_text,
+    shorten,
+    shown,
+)
 from pamsim.controllers import ControllerParams
 from pamsim.disturbances import Disturbances, ModelMismatch
-from pamsim.config_io import (MAX_DESCRIPTION_LENGTH, MAX_NAME_LENGTH, MAX_PATH_LENGTH,
-                              ConfigError, parse_toml, read_config_text, shorten, shown)
-from pamsim.params import BAR, KneeParams, Params, PIDParams, quantity
+from pamsim.params import (
+    BAR,
+    KneeParams,
+    Params,
+    PIDParams,
+    SimulationParams,
+    StartParams,
+    quantity,
+)
 from pamsim.references import Reference, SineReference
-from pamsim.params import SimulationParams, StartParams
 from pamsim.simulation import simulate
 
 SCHEMA_VERSION = 1

@@ -37,9 +37,9 @@ from pathlib import Path
 
 from pydantic import ValidationError
 
+from pamsim.config_io import MAX_DESCRIPTION_LENGTH, ConfigError, parse_toml, read_config_text
 from pamsim.params import Params, RigParams, quantity
 from pamsim.rig import paper_rig_tests
-from pamsim.config_io import MAX_DESCRIPTION_LENGTH, ConfigError, parse_toml, read_config_text
 from pamsim.scenarios import _split, describe_error, toml_section, toml_value
 
 RIG_SCHEMA_VERSION = 1

@@ -66,11 +66,34 @@ from typing import Literal, Sequence, Union
 import numpy as np
 
 from pamsim.params import KneeParams
-from pamsim.plants.knee import (COULOMB, EXTENSOR, EXTERNAL_TORQUE, FLEXOR, INERTIA,
-                                N_INPUTS, N_OUTPUTS, N_STATES, OMEGA, OUTPUT_NAMES, P_EXTENSOR,
-                                P_FLEXOR, PAYLOAD, PULLEY_RADIUS, RATE_WIDTH, REST_LENGTH,
-                                SHANK_LENGTH, STATE_NAMES, STATE_UNITS, THETA, VALVE, VALVE_2,
-                                n_commands, outputs_into, pack, rhs_into)
+from pamsim.plants.knee import (
+    COULOMB,
+    EXTENSOR,
+    EXTERNAL_TORQUE,
+    FLEXOR,
+    INERTIA,
+    N_INPUTS,
+    N_OUTPUTS,
+    N_STATES,
+    OMEGA,
+    OUTPUT_NAMES,
+    P_EXTENSOR,
+    P_FLEXOR,
+    PAYLOAD,
+    PULLEY_RADIUS,
+    RATE_WIDTH,
+    REST_LENGTH,
+    SHANK_LENGTH,
+    STATE_NAMES,
+    STATE_UNITS,
+    THETA,
+    VALVE,
+    VALVE_2,
+    n_commands,
+    outputs_into,
+    pack,
+    rhs_into,
+)
 
 #: Step of the central differences relative to each state's scale: about the cube root
 #: of the float64 epsilon, which balances truncation (h^2) against rounding (eps / h).

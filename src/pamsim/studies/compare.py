@@ -39,10 +39,17 @@ from pydantic import ValidationError
 
 from pamsim.config_io import read_toml
 from pamsim.io import name_problem
-from pamsim.metrics import (air_drawn, command_rms_rate, saturation_share, step_response)
+from pamsim.metrics import air_drawn, command_rms_rate, saturation_share, step_response
 from pamsim.params import Params, quantity
-from pamsim.scenarios import (ConfigError, Scenario, describe_error, dump_scenario,
-                              load_scenario, resolve_relative, validate_scenario)
+from pamsim.scenarios import (
+    ConfigError,
+    Scenario,
+    describe_error,
+    dump_scenario,
+    load_scenario,
+    resolve_relative,
+    validate_scenario,
+)
 from pamsim.units import normal_litres
 
 COLUMNS = ("controller", "reference", "disturbance", "rmse_deg", "mae_deg", "nrmse_pct",

@@ -33,8 +33,13 @@ from pamsim.controllers import table
 from pamsim.engine.dispatch import kernel
 from pamsim.plants import knee
 from pamsim.references import SquareReference
-from pamsim.simulation import (SimulationError, equilibrium_state, no_disturbances,
-                               resolve_method, steps_of)
+from pamsim.simulation import (
+    SimulationError,
+    equilibrium_state,
+    no_disturbances,
+    resolve_method,
+    steps_of,
+)
 from pamsim.units import BAR
 
 #: Largest physics step [s] of the search (RK3); the best command is scored on the scenario's.

@@ -97,18 +97,44 @@ Execution: runs are grouped by what :func:`pamsim.batch.simulate_batch` needs th
 files at the same paths). Each chunk runs the compiled batch kernel over all the cores of its
 worker, so run one single-threaded worker per machine.
 """
-from pamsim.studies.sweep.spec import (KINDS, MAX_RUNS, MAX_VALUES, SWEEP_FORMAT,
-                                       MonteCarloSpec, ParameterSpec, Sweep, SweepConfigError,
-                                       SweepSpec, SweptParameter, load_sweep, parse_sweep)
-from pamsim.studies.sweep.store import (FIGURE_FILE, LOCK_FILE, RESULTS_FILE, SPEC_FILE,
-                                        SUMMARY_FILE, TAIL_COLUMNS, completed_runs)
-from pamsim.studies.sweep.summary import PERCENTILES, SweepSummary
-from pamsim.studies.sweep.run import (CANNOT_RUN_PREFIX, DEFAULT_CHUNK_SIZE, INVALID_PREFIX,
-                                      Chunk, run_chunk, run_sweep)
 from pamsim.plots.sweep import plot_sweep
+from pamsim.studies.sweep.run import (
+                                       CANNOT_RUN_PREFIX,
+                                       DEFAULT_CHUNK_SIZE,
+                                       INVALID_PREFIX,
+                                       Chunk,
+                                       run_chunk,
+                                       run_sweep,
+)
+
 # private helpers that other modules import from here
-from pamsim.studies.sweep.spec import _resolve
-from pamsim.studies.sweep.store import _lock_folder, _unlock
+from pamsim.studies.sweep.spec import (
+                                       KINDS,
+                                       MAX_RUNS,
+                                       MAX_VALUES,
+                                       SWEEP_FORMAT,
+                                       MonteCarloSpec,
+                                       ParameterSpec,
+                                       Sweep,
+                                       SweepConfigError,
+                                       SweepSpec,
+                                       SweptParameter,
+                                       _resolve,
+                                       load_sweep,
+                                       parse_sweep,
+)
+from pamsim.studies.sweep.store import (
+                                       FIGURE_FILE,
+                                       LOCK_FILE,
+                                       RESULTS_FILE,
+                                       SPEC_FILE,
+                                       SUMMARY_FILE,
+                                       TAIL_COLUMNS,
+                                       _lock_folder,
+                                       _unlock,
+                                       completed_runs,
+)
+from pamsim.studies.sweep.summary import PERCENTILES, SweepSummary
 
 __all__ = ["Chunk", "ParameterSpec", "MonteCarloSpec", "Sweep", "SweepConfigError", "SweepSpec",
            "SweepSummary", "SweptParameter", "completed_runs", "load_sweep", "parse_sweep",

@@ -22,11 +22,18 @@ from pamsim.config_io import ConfigError
 from pamsim.io import atomic_write_text
 from pamsim.scenarios import Scenario
 from pamsim.studies.sweep.spec import Sweep
-from pamsim.studies.sweep.store import (FIGURE_FILE, RESULTS_FILE, SPEC_FILE, SUMMARY_FILE,
-                                        _append, _claim_folder, _lock_folder, _open_results,
-                                        _unlock)
-from pamsim.studies.sweep.summary import (SweepSummary, _best, _percentiles, _plain,
-                                          _read_results)
+from pamsim.studies.sweep.store import (
+    FIGURE_FILE,
+    RESULTS_FILE,
+    SPEC_FILE,
+    SUMMARY_FILE,
+    _append,
+    _claim_folder,
+    _lock_folder,
+    _open_results,
+    _unlock,
+)
+from pamsim.studies.sweep.summary import SweepSummary, _best, _percentiles, _plain, _read_results
 
 DEFAULT_CHUNK_SIZE = 64
 INVALID_PREFIX, CANNOT_RUN_PREFIX = "invalid scenario: ", "cannot run: "

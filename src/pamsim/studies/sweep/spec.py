@@ -21,9 +21,16 @@ from typing import Any, Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, TypeAdapter, ValidationError
 
+from pamsim.config_io import (
+    MAX_DESCRIPTION_LENGTH,
+    MAX_NAME_LENGTH,
+    ConfigError,
+    parse_toml,
+    read_config_text,
+    shorten,
+    shown,
+)
 from pamsim.params import Params
-from pamsim.config_io import (MAX_DESCRIPTION_LENGTH, MAX_NAME_LENGTH, ConfigError, parse_toml,
-                              read_config_text, shorten, shown)
 from pamsim.scenarios import Scenario, field_range, parse_scenario, validate_scenario
 
 SWEEP_FORMAT = 1
