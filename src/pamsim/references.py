@@ -104,6 +104,11 @@ class SineReference(_Periodic):
 
 #: Largest reference file read [bytes].
 MAX_REFERENCE_BYTES = 64 * 1024 * 1024
+#: Largest reference angle of a table or a gait file, either sign [deg]: one full turn.
+#: A joint driven by antagonistic muscles turns far less (the default knee reaches about
+#: +-60 deg, :func:`pamsim.diagnostics.reachable_range`); a larger value is a unit
+#: mistake (mrad, or counts) or a corrupt file, and would overflow the metrics.
+MAX_REFERENCE_DEG = 360.0
 
 
 def _file_key(path: str | None) -> tuple:
@@ -156,15 +161,41 @@ def _read_mot(path: str | None, _size: int, _mtime: int, column: str) -> np.ndar
         listed = ", ".join(shorten(n, 40) for n in names[:40]) + (", ..." if len(names) > 40
                                                                    else "")
         raise ValueError(f"{where}: no column {shorten(repr(column), 60)}; columns are {listed}")
-    rows = [line.split() for line in lines[start + 1:] if line.strip()]
-    try:
-        values = np.array([float(r[names.index(column)]) for r in rows])
-    except (ValueError, IndexError):
-        values = np.array([np.nan])
-    if values.size == 0 or not np.all(np.isfinite(values)):
-        raise ValueError(f"{where}: column {shorten(repr(column), 60)} must hold finite numbers "
-                         "on every row (and the file at least one row)")
+    index = names.index(column)
+    shown_column = shorten(repr(column), 60)
+    values, numbers = [], []
+    for number, line in enumerate(lines[start + 1:], start=start + 2):
+        fields = line.split()
+        if not fields:
+            continue
+        try:
+            value = float(fields[index])
+        except (ValueError, IndexError):
+            value = math.nan
+        if not math.isfinite(value):
+            text = shorten(repr(fields[index]), 40) if index < len(fields) else "missing"
+            raise ValueError(f"{where}: column {shown_column}, line {number}: {text} is not a "
+                             "finite number; the column must hold one on every row")
+        values.append(value)
+        numbers.append(number)
+    if not values:
+        raise ValueError(f"{where}: column {shown_column}: no row of numbers after the column "
+                         "names; an OpenSim .mot file has one row per sample")
+    values = np.array(values)
+    _check_angles(where, shown_column, values, lambda i: f"line {numbers[i]}")
     return values
+
+
+def _check_angles(where: str, column: str, angles: np.ndarray, at) -> None:
+    """Refuse a reference angle beyond +-MAX_REFERENCE_DEG; ``at(i)`` names the place of
+    ``angles[i]`` in the file (e.g. ``"line 12"``)."""
+    i = int(np.argmax(np.abs(angles)))
+    if abs(angles[i]) > MAX_REFERENCE_DEG:
+        raise ValueError(
+            f"{where}: column {column}, {at(i)}: {angles[i]:.6g} deg is outside "
+            f"-{MAX_REFERENCE_DEG:g} .. {MAX_REFERENCE_DEG:g} deg, the range of a reference "
+            "angle (one turn either way; a muscle-driven joint turns far less): is the column "
+            "in another unit?")
 
 
 class GaitReference(Params):
@@ -173,14 +204,18 @@ class GaitReference(Params):
     The shipped OpenSim table has 51 rows over the normalised cycle 0..1 (every
     2 %); knee flexion is ``-knee_angle_r``. The last row closes the cycle (it is
     the next cycle's first), so the 50 others are held for ``stride_s / 50`` each,
-    and the cycle repeats.
+    and the cycle repeats. A file's angles are in degrees, each within
+    +-:data:`MAX_REFERENCE_DEG` (360 deg, one turn); a file beyond it is refused with
+    its line.
     """
 
     kind: Literal["gait"] = quantity("gait", "-", "Reference shape", KIND_SOURCE)
     stride_s: float = quantity(1.1, "s", "Stride period (one gait cycle)",
                                "an adult's normal walking, about 1.1 s (the paper gives none)",
                                gt=0.05, le=100.0)
-    file: str | None = quantity(None, "-", "OpenSim .mot file; empty for the shipped normal gait",
+    file: str | None = quantity(None, "-", "OpenSim .mot file (angles in deg, each within "
+                                f"+-{MAX_REFERENCE_DEG:g} deg); empty for the shipped normal "
+                                "gait",
                                 GAIT_SOURCE, max_length=MAX_PATH_LENGTH)
     column: str = quantity("knee_angle_r", "-", "Column with the knee angle (OpenSim sign)",
                            "OpenSim: negative in flexion", max_length=200)
@@ -227,11 +262,13 @@ class TableReference(Params):
 
     ``hold`` keeps each value until the next row (samples sent at intervals),
     ``linear`` interpolates. Past the last row the table repeats if ``repeat``,
-    else holds its last value.
+    else holds its last value. Every angle lies within +-:data:`MAX_REFERENCE_DEG`
+    (360 deg, one turn); a table beyond it is refused with its row and line.
     """
 
     kind: Literal["table"] = quantity("table", "-", "Reference shape", KIND_SOURCE)
-    file: str = quantity(..., "-", "CSV file with columns time_s, angle_deg", "user data",
+    file: str = quantity(..., "-", "CSV file with columns time_s [s], angle_deg [deg]; "
+                         f"every angle within +-{MAX_REFERENCE_DEG:g} deg", "user data",
                          max_length=MAX_PATH_LENGTH)
     interpolation: Literal["hold", "linear"] = quantity("hold", "-", "Between rows",
                                                         "paper: samples sent and held")
@@ -331,7 +368,23 @@ def _read_table(file: str, _size: int, _mtime: int) -> tuple[np.ndarray, np.ndar
                              f"on data row(s) {[int(i) + 1 for i in bad[:5]]}")
     if times.size < 1 or np.any(np.diff(times) <= 0):
         raise ValueError(f"{where}: column time_s must increase strictly")
+    _check_angles(where, "angle_deg", angles, lambda i: _table_place(path, i))
     return times, angles
+
+
+def _table_place(path: Path, i: int) -> str:
+    """Where data row ``i`` (from 0) of a table is: ``"data row 3 (line 4)"``; the line only
+    where it is certain (no quoted field, which may span lines)."""
+    place = f"data row {i + 1}"
+    try:
+        text = path.read_text(encoding="utf-8-sig")
+    except (OSError, UnicodeDecodeError):
+        return place
+    if '"' in text:
+        return place
+    lines = [n for n, line in enumerate(re.split(r"\r\n|\r|\n", text)[1:], start=2)
+             if line.strip()]  # the lines pandas reads as rows
+    return f"{place} (line {lines[i]})" if i < len(lines) else place
 
 
 Reference = Annotated[

@@ -18,7 +18,6 @@ parameters that ended on their bounds; also printed).
 """
 from __future__ import annotations
 
-import json
 import math
 import sys
 from pathlib import Path
@@ -137,7 +136,7 @@ def run_fit_static(args) -> int:
     """Handler of ``pamsim fit-static``: fit, then write fit.json and fit_static.png."""
     from pamsim.identify.data import read_force_map
     from pamsim.identify.static import fit_all_static, fit_static, plot_static_fit
-    from pamsim.io import atomic_write_text
+    from pamsim.io import atomic_write_text, json_text
     from pamsim.plots import save_figure
 
     radius = radius_from_mm(args.radius_mm)
@@ -177,7 +176,7 @@ def run_fit_static(args) -> int:
         document["warnings"] = warnings
 
     out = Path(args.out)
-    atomic_write_text(out / "fit.json", json.dumps(document, indent=2) + "\n")
+    atomic_write_text(out / "fit.json", json_text(document))
     save_figure(figure, out / "fit_static.png")
     if muscle_table is not None:
         atomic_write_text(out / "muscle.toml", muscle_table)

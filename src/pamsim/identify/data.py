@@ -15,6 +15,8 @@ The contraction ratio is ``eps = (L_nominal - L) / L_nominal``.
 What :func:`read_force_map` and :func:`force_map_from_arrays` check, each failure
 a :class:`ValueError` whose message names the column and the problem:
 
+- the file is UTF-8 CSV that :mod:`csv` reads (a field over 131,072 characters, the
+  csv module's limit, is refused with its line), every row as many fields as the header;
 - every required column is present, every value a finite number (no NaN, no
   empty field, no text);
 - lengths are plausible in metres: positive and at most 5 m (a value of 300 is a
@@ -47,7 +49,6 @@ are used.
 """
 from __future__ import annotations
 
-import csv
 import math
 import os
 from dataclasses import dataclass
@@ -56,6 +57,7 @@ from pathlib import Path
 
 import numpy as np
 
+from pamsim.io import csv_rows
 from pamsim.units import BAR
 
 ATMOSPHERE = 101325.0  # Pa
@@ -187,11 +189,10 @@ def read_force_map(path: str | os.PathLike) -> ForceMap:
         raise ValueError(f"{where}: not a UTF-8 text (CSV) file") from None
     except OSError as error:
         raise ValueError(f"cannot read {where}: {error.strerror}") from None
-    rows = csv.reader(text.splitlines())
     header = None
     columns: dict[str, list[str]] = {}
     lines: list[int] = []
-    for line_number, row in enumerate(rows, start=1):
+    for line_number, row in csv_rows(text, where):
         if not any(field.strip() for field in row):
             continue
         if header is None:

@@ -32,7 +32,6 @@ status 2; a simulation that fails at the start values exits with 3.
 """
 from __future__ import annotations
 
-import json
 import math
 from pathlib import Path
 
@@ -140,7 +139,7 @@ def run_replay(args) -> int:
     import pandas as pd
 
     from pamsim.identify.dynamic import experiment_for, nrmse_pct
-    from pamsim.io import atomic_write, atomic_write_text
+    from pamsim.io import atomic_write, atomic_write_text, json_text
     from pamsim.plots import _figure, save_figure
     from pamsim.scenarios.rig import RigScenario
 
@@ -171,7 +170,7 @@ def run_replay(args) -> int:
                 "n_points": len(data), "nrmse_pct": scores}
     atomic_write(out / "replay.csv", lambda tmp: frame.to_csv(tmp, index=False,
                                                               float_format="%.9g"))
-    atomic_write_text(out / "replay.json", json.dumps(document, indent=2) + "\n")
+    atomic_write_text(out / "replay.json", json_text(document))
     save_figure(fig, out / "replay.png")
     print(f"{args.scenario} against {args.data} ({kind}, {len(data)} samples): "
           + ", ".join(f"NRMSE {k} {v:.3f} %" for k, v in scores.items()))
@@ -200,7 +199,7 @@ def run_fit_dynamic(args) -> int:
         parse_window,
         plot_dynamic_fit,
     )
-    from pamsim.io import atomic_write_text
+    from pamsim.io import atomic_write_text, json_text
     from pamsim.plots import save_figure
     from pamsim.rig import PAPER_NRMSE_PCT
     from pamsim.scenarios.rig import RigScenario
@@ -220,7 +219,7 @@ def run_fit_dynamic(args) -> int:
     figure = plot_dynamic_fit(result)
 
     out = Path(args.out)
-    atomic_write_text(out / "fit_dynamic.json", json.dumps(document, indent=2) + "\n")
+    atomic_write_text(out / "fit_dynamic.json", json_text(document))
     save_figure(figure, out / "fit_dynamic.png")
     atomic_write_text(out / "fitted.toml", toml_text)
 
@@ -278,7 +277,7 @@ def run_rig(args) -> int:
 
     from pamsim.identify.dynamic import RigExperiment, nrmse_pct
     from pamsim.identify.timeseries import read_timeseries
-    from pamsim.io import atomic_write, atomic_write_text
+    from pamsim.io import atomic_write, atomic_write_text, json_text
     from pamsim.plots import save_figure
     from pamsim.rig import PAPER_NRMSE_PCT, simulate_rig
     from pamsim.scenarios.rig import is_rig_scenario_file, load_rig_scenario
@@ -339,7 +338,7 @@ def run_rig(args) -> int:
 
     out = Path(args.out)
     atomic_write(out / "timeseries.csv", write_csv)
-    atomic_write_text(out / "metrics.json", json.dumps(metrics, indent=2) + "\n")
+    atomic_write_text(out / "metrics.json", json_text(metrics))
     save_figure(figure, out / "figure.png")
 
     lift = ("never lifts" if result.lift_off_time is None

@@ -39,6 +39,8 @@ and ``pamsim run`` time series), so its own output can be read back as a record.
 Checks, each failure a :class:`ValueError` whose message names the file, the
 column and the problem:
 
+- the file is UTF-8 CSV that :mod:`csv` reads (a field over 131,072 characters, the
+  csv module's limit, is refused with its line), every row as many fields as the header;
 - every needed column is present (the message lists what is needed and what was
   found), no column twice, no two spellings of one signal;
 - every value of a read column is a finite number (the message gives the lines:
@@ -55,7 +57,6 @@ column and the problem:
 """
 from __future__ import annotations
 
-import csv
 import math
 import os
 from dataclasses import dataclass
@@ -64,6 +65,7 @@ from pathlib import Path
 import numpy as np
 
 from pamsim.identify.data import check_lengths
+from pamsim.io import csv_rows
 from pamsim.units import BAR
 
 ATMOSPHERE = 1.0e5       # Pa: a muscle record has some pressure above this (it pulls only above it)
@@ -171,8 +173,9 @@ def _read_rows(path: Path, where: str) -> tuple[list[str], list[list[str]], list
     Raises
     ------
     ValueError
-        If the file is not UTF-8 text, has no header row, or a row has a number of
-        fields other than the header's.
+        If the file is not UTF-8 text, has no header row, a row has a number of
+        fields other than the header's, or the CSV cannot be read (a field over
+        :func:`csv.field_size_limit` characters); the message names the line.
     OSError
         If the file cannot be read.
     """
@@ -181,7 +184,7 @@ def _read_rows(path: Path, where: str) -> tuple[list[str], list[list[str]], list
     except UnicodeDecodeError:
         raise ValueError(f"{where}: not a UTF-8 text (CSV) file") from None
     header, rows, lines = None, [], []
-    for line_number, row in enumerate(csv.reader(text.splitlines()), start=1):
+    for line_number, row in csv_rows(text, where):
         if not any(field.strip() for field in row) or row[0].lstrip().startswith("#"):
             continue  # blank lines and comments
         if header is None:

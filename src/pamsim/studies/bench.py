@@ -27,6 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from pamsim.batch import simulate_batch
+from pamsim.io import json_text
 from pamsim.studies.paper import paper_scenarios
 
 AGREEMENT_DEG = 0.01
@@ -174,8 +175,8 @@ def main(json_output: bool = False, **kwargs) -> dict:
     """Run the benchmark and print it (as JSON with ``json_output``)."""
     figures = run_benchmark(**kwargs)
     if json_output:
-        print(json.dumps({k: figures[k] for k in ("speedup_vs_reference", "batch_runs_per_s",
-                                                   "max_angle_diff_deg")}))
+        print(json_text({k: figures[k] for k in ("speedup_vs_reference", "batch_runs_per_s",
+                                                 "max_angle_diff_deg")}, indent=None), end="")
     else:
         print(format_report(figures))
     return figures
