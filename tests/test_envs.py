@@ -215,3 +215,144 @@ def test_bad_input_is_a_clear_error():
         KneeTrackingVector(2, threads=0, scenario=SHORT)
     with pytest.raises(ValueError, match="preview"):
         KneeTracking(SHORT, preview=-1)
+
+
+# --------------------------------------------------------------------------- rendering
+
+
+def shank_pixels(frame):
+    """Rows and columns of the pixels drawn in the shank's own colour (its core)."""
+    from pamsim.envs.render import SHANK
+
+    return np.nonzero(np.all(np.abs(frame.astype(int) - np.array(SHANK, dtype=int)) <= 2,
+                             axis=2))
+
+
+def test_rgb_array_frames_are_hxwx3_uint8_with_the_metadata_gymnasium_reads():
+    env = KneeTracking(SHORT, render_mode="rgb_array")
+    assert env.render_mode == "rgb_array" and env.metadata["render_modes"] == ["rgb_array"]
+    assert env.metadata["render_fps"] == pytest.approx(1.0 / env.control_period) == 1000.0
+    before = env.render()  # the scenario's start, before any reset
+    obs, _ = env.reset(seed=0)
+    frame = env.render()
+    assert frame.shape == (320, 320, 3) and frame.dtype == np.uint8
+    np.testing.assert_array_equal(frame, before)  # at rest at the start: the same picture
+    for _ in range(30):
+        env.step([1.0])  # the flexor fills: the shank swings to positive angles
+    assert env.state[knee.THETA] > math.radians(1.0)
+    moved = env.render()
+    assert moved is not frame and not np.array_equal(moved, frame)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        warnings.filterwarnings("ignore", message=".*infinity.*")
+        made = gym.make(ENV_ID, scenario=SHORT, render_mode="rgb_array")
+        check_env(made.unwrapped)  # with its render check
+    made.reset(seed=0)
+    assert made.render().shape == (320, 320, 3)
+    vector = KneeTrackingVector(2, scenario=SHORT, render_mode="rgb_array")
+    vector.reset(seed=0)
+    frames = vector.render()
+    assert len(frames) == 2 and all(f.shape == (320, 320, 3) and f.dtype == np.uint8
+                                    for f in frames)
+
+
+def test_without_a_render_mode_nothing_is_drawn():
+    env = KneeTracking(SHORT)
+    assert env.render_mode is None and env._drawing is None
+    env.reset(seed=0)
+    with pytest.warns(UserWarning, match="without a render mode"):
+        assert env.render() is None
+    with pytest.raises(ValueError, match="render_mode must be None .* or one of 'rgb_array'; "
+                                         "got 'human'"):
+        KneeTracking(SHORT, render_mode="human")
+    with pytest.raises(ValueError, match="got 'human'"):
+        KneeTrackingVector(2, scenario=SHORT, render_mode="human")
+
+
+def test_the_shank_turns_about_the_knee_with_the_angle():
+    """The shank's pixels rotate rigidly about the knee: their centroid moves sideways by
+    r sin(theta) and up by r (1 - cos(theta)), positive angles to the right."""
+    from pamsim.envs.render import KneeDrawing
+
+    run = KneeTracking(SHORT).task.nominal
+    drawing = KneeDrawing()
+
+    def centroid(angle_deg):
+        x = run.x0.copy()
+        x[knee.THETA] = math.radians(angle_deg)
+        rows, cols = shank_pixels(drawing.frame(x, run.p, None))
+        assert rows.size > 300  # a shank was drawn
+        return cols.mean(), rows.mean()
+
+    (x0, y0), (x30, y30), (xm30, ym30), (x60, y60) = (centroid(a) for a in (0, 30, -30, 60))
+    assert x30 > x0 + 20 and xm30 < x0 - 20
+    assert x30 + xm30 == pytest.approx(2 * x0, abs=1.0)  # mirror images
+    radius = (x30 - x0) / math.sin(math.radians(30))
+    assert x60 - x0 == pytest.approx(radius * math.sin(math.radians(60)), rel=0.03)
+    assert y0 - y60 == pytest.approx(radius * (1 - math.cos(math.radians(60))), rel=0.05)
+    assert y30 == pytest.approx(ym30, abs=1.0)
+
+
+def test_the_muscles_are_coloured_by_pressure_and_shorten_with_contraction():
+    from pamsim.envs.render import AT_ATMOSPHERE, AT_SUPPLY, KneeDrawing, pressure_colour
+
+    np.testing.assert_array_equal(pressure_colour(1e5, 1e5, 7e5), AT_ATMOSPHERE)
+    np.testing.assert_array_equal(pressure_colour(9e5, 1e5, 7e5), AT_SUPPLY)  # clipped
+    np.testing.assert_allclose(pressure_colour(4e5, 1e5, 7e5), (AT_ATMOSPHERE + AT_SUPPLY) / 2)
+    np.testing.assert_array_equal(pressure_colour(math.inf, 1e5, 7e5), AT_SUPPLY)
+    np.testing.assert_array_equal(pressure_colour(math.nan, 1e5, 7e5), AT_ATMOSPHERE)
+    run = KneeTracking(SHORT).task.nominal
+    drawing = KneeDrawing()
+    atmosphere, supply = run.p[knee.P_ATM], run.p[knee.P_SUPPLY]
+
+    def muscles(angle_deg):
+        x = run.x0.copy()
+        x[knee.THETA] = math.radians(angle_deg)
+        x[knee.P_FLEXOR], x[knee.P_EXTENSOR] = supply, atmosphere
+        frame = drawing.frame(x, run.p, None).astype(int)
+        out = {}
+        for name, colour in (("flexor", AT_SUPPLY), ("extensor", AT_ATMOSPHERE)):
+            rows, cols = np.nonzero(np.all(np.abs(frame - np.rint(colour)) <= 1, axis=2))
+            out[name] = (rows.max(), cols.mean())  # its lower end, its side
+        return out
+
+    straight, bent = muscles(0.0), muscles(30.0)
+    knee_column = drawing.shape[1] / 2  # the knee is drawn at the middle column
+    assert straight["flexor"][1] > knee_column > straight["extensor"][1]  # flexor: right
+    assert bent["flexor"][0] < straight["flexor"][0]  # the flexor shortens as theta grows
+    assert bent["extensor"][0] > straight["extensor"][0]  # and the extensor lengthens
+
+
+def test_the_reference_is_a_faint_line_on_its_side():
+    from pamsim.envs.render import KneeDrawing
+
+    run = KneeTracking(SHORT).task.nominal
+    drawing = KneeDrawing()
+    x = run.x0.copy()
+    x[knee.THETA] = 0.0
+
+    def greenish(frame):
+        f = frame.astype(int)
+        return np.nonzero((f[:, :, 1] > f[:, :, 0] + 30) & (f[:, :, 1] > f[:, :, 2] + 30))
+
+    assert greenish(drawing.frame(x, run.p, None))[0].size == 0
+    _, right = greenish(drawing.frame(x, run.p, math.radians(45.0)))
+    _, left = greenish(drawing.frame(x, run.p, math.radians(-45.0)))
+    assert right.size > 50 and left.size > 50
+    assert right.mean() > drawing.shape[1] / 2 > left.mean()  # the knee's column
+
+
+def test_a_failed_or_non_finite_state_still_renders():
+    from pamsim.envs.render import KneeDrawing
+
+    env = KneeTracking(FAILING, render_mode="rgb_array")
+    env.reset(seed=0)
+    terminated = False
+    while not terminated:
+        terminated = env.step([1.0])[2]  # vent the extensor until it is stretched
+    frame = env.render()
+    assert frame.shape == (320, 320, 3) and frame.dtype == np.uint8
+    x = env.state
+    x[knee.THETA] = math.nan
+    blank = KneeDrawing().frame(x, env._runs.p_live[0], math.nan)
+    assert shank_pixels(blank)[0].size == 0 < shank_pixels(frame)[0].size  # no shank drawn

@@ -126,6 +126,29 @@ def test_the_export_fmu_command(tmp_path, capsys):
     assert "--out must name a .fmu file" in capsys.readouterr().err
 
 
+@pytest.mark.parametrize("umask, mode", [(0o022, 0o644), (0o027, 0o640)])
+def test_the_fmu_file_has_the_mode_of_every_output_under_the_umask(tmp_path, capsys, umask,
+                                                                   mode):
+    """0666 less the umask, as pamsim.io.atomic_write gives every other output (not the
+    0600 of a temporary file); a second export replaces the file, with no leftovers."""
+    out = tmp_path / "sub" / "knee.fmu"
+    previous = os.umask(umask)
+    try:
+        assert main(["export-fmu", "examples/knee_sine.toml", "--out", str(out)]) == 0
+        assert out.stat().st_mode & 0o777 == mode
+        first = out.stat().st_mtime_ns
+        assert main(["export-fmu", "examples/knee_sine.toml", "--out", str(out)]) == 0
+    finally:
+        os.umask(previous)
+    assert out.stat().st_mode & 0o777 == mode and out.stat().st_mtime_ns >= first
+    assert sorted(p.name for p in out.parent.iterdir()) == ["knee.fmu"]
+    assert validate_fmu(str(out)) == []
+    capsys.readouterr()
+    assert main(["export-fmu", "examples/knee_sine.toml", "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert "is a folder; name the .fmu file to write" in err and "Traceback" not in err
+
+
 def test_a_host_that_is_not_python_runs_the_fmu(fmu, tmp_path):
     """A C program loads the FMU as Simulink or OpenModelica would, with the README's setup."""
     import shutil

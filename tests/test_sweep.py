@@ -215,7 +215,10 @@ def test_results_equal_the_same_scenarios_run_one_by_one(tmp_path):
     rows = read_rows(out)
     assert [r["run"] for r in rows] != [] and sorted(int(r["run"]) for r in rows) == list(range(12))
     assert list(rows[0]) == ["run", "plant.valve.max_area_mm2", "controller.kp_per_rad",
-                             "rmse_deg", "mae_deg", "nrmse_pct", "failed", "message"]
+                             "rmse_deg", "mae_deg", "nrmse_pct", "air_use_NL",
+                             "valve_saturation_pct", "oscillating", "failed", "message"]
+    # 0.5 s runs: air and saturation counted, the oscillation not judged (second half < 0.5 s)
+    assert all(float(r["air_use_NL"]) > 0.0 and r["oscillating"] == "" for r in rows)
     rows = by_run(rows)
     for run in (0, 7, 11):
         overrides = sweep.overrides(run)
@@ -237,6 +240,177 @@ def test_results_equal_the_same_scenarios_run_one_by_one(tmp_path):
     assert (out / FIGURE_FILE).read_bytes().startswith(PNG_SIGNATURE)
     spec = json.loads((out / SPEC_FILE).read_text())
     assert spec["definition_hash"] == sweep.definition_hash and spec["runs"] == 12
+
+
+# Long enough (1.2 s) for the oscillation verdict; kp 4 tracks, 10 and 20 ring (20 also
+# drives the valve to its limits).
+RINGING = """\
+name = "ringing"
+kind = "grid"
+[scenario]
+simulation.duration_s = 1.2
+reference.kind = "sine"
+reference.low_deg = -20.0
+reference.high_deg = 20.0
+reference.period_s = 1.0
+[[parameters]]
+name = "controller.kp_per_rad"
+values = [4.0, 10.0, 20.0]
+"""
+
+
+def test_air_saturation_and_oscillation_equal_compare_and_run_for_the_same_runs(tmp_path):
+    from pamsim.diagnostics import loop_health
+    from pamsim.studies.compare import Run, run_compare
+
+    sweep = parse_sweep(RINGING)
+    out = tmp_path / "out"
+    summary = run_sweep(sweep, out, chunk_size=2, figure=False)
+    rows = by_run(read_rows(out))
+    runs = [Run("pid", "sine", f"kp{i}", sweep.scenario(i)) for i in range(sweep.n_runs)]
+    compared = run_compare(runs, progress=False)
+    for i, row in rows.items():
+        assert row["failed"] == "False"
+        assert float(row["air_use_NL"]) == pytest.approx(compared[i]["air_use_NL"], rel=1e-12)
+        assert float(row["valve_saturation_pct"]) == pytest.approx(
+            compared[i]["valve_saturation_pct"], rel=1e-12, abs=1e-12)
+        scenario = sweep.scenario(i)
+        health = loop_health(scenario.run(), scenario.controller)  # as pamsim run flags it
+        assert health.oscillation.judged
+        assert row["oscillating"] == str(health.oscillating)
+        if "oscillating" in compared[i]:  # compare's own column, where it has one
+            assert row["oscillating"] == str(bool(compared[i]["oscillating"]))
+    assert [rows[i]["oscillating"] for i in range(3)] == ["False", "True", "True"]
+    saturation = [float(rows[i]["valve_saturation_pct"]) for i in range(3)]
+    assert saturation[0] == 0.0 and saturation[2] > 50.0  # kp 20 bangs the valve
+    air = [float(rows[i]["air_use_NL"]) for i in range(3)]
+    assert air[0] < air[1] < air[2]  # a ringing loop blows air through the valve
+    assert summary.oscillating == 2 and "2 oscillating" in summary.line()
+    written = json.loads((out / SUMMARY_FILE).read_text())
+    assert written["oscillating"] == 2 and written["best"]["oscillating"] is False
+    assert written["best"]["air_use_NL"] == pytest.approx(air[written["best"]["run"]], rel=1e-15)
+
+
+def test_a_chunk_too_large_for_its_trajectories_runs_in_parts(tmp_path, monkeypatch):
+    import pamsim.batch
+
+    sweep = parse_sweep(GRID)
+    whole = tmp_path / "whole"
+    run_sweep(sweep, whole, chunk_size=6, figure=False)
+    real, sizes = pamsim.batch.simulate_batch, []
+
+    def counted(plants, *args, **kwargs):
+        sizes.append(len(plants))
+        return real(plants, *args, **kwargs)
+
+    monkeypatch.setattr(pamsim.batch, "simulate_batch", counted)
+    monkeypatch.setattr(sweep_module, "MAX_TRAJECTORY_ROWS", 1100)  # 0.5 s: 501 instants a run
+    parts = tmp_path / "parts"
+    run_sweep(sweep, parts, chunk_size=6, figure=False)
+    assert sizes == [1, 2, 1, 2, 1, 2, 1, 2]  # 6 -> 3 + 3 -> (1 + 2) + (1 + 2), twice
+    a, b = by_run(read_rows(whole)), by_run(read_rows(parts))
+    assert sorted(b) == list(range(12))
+    for run, row in a.items():
+        for key in ("rmse_deg", "air_use_NL", "valve_saturation_pct"):
+            assert float(b[run][key]) == pytest.approx(float(row[key]), rel=1e-12, abs=1e-12)
+
+
+def test_a_results_file_of_an_earlier_pamsim_is_refused_with_what_changed(tmp_path, capsys):
+    path = write(tmp_path, GRID)
+    out = tmp_path / "out"
+    assert main(["sweep", str(path), "--out", str(out), "--max-runs", "0", "--quiet"]) == 0
+    old = ("run,plant.valve.max_area_mm2,controller.kp_per_rad,rmse_deg,mae_deg,nrmse_pct,"
+           "failed,message\n0,20.0,4.0,3.4,5.5,16.9,False,\n")
+    (out / RESULTS_FILE).write_text(old)
+    capsys.readouterr()
+    assert main(["sweep", str(path), "--out", str(out), "--quiet"]) == EXIT_INPUT
+    err = capsys.readouterr().err
+    assert "written by an earlier pamsim, without the columns air_use_NL" in err
+    assert "use another --out folder" in err and "Traceback" not in err
+    assert (out / RESULTS_FILE).read_text() == old
+
+
+# --------------------------------------------------------------------------- progress
+
+
+def test_progress_is_plain_lines_when_stderr_is_not_a_terminal(tmp_path, capsys):
+    """Under pytest stderr is captured, not a terminal: the lines a log or CI shows."""
+    import re
+
+    path = write(tmp_path, GRID)
+    assert main(["sweep", str(path), "--out", str(tmp_path / "out"), "--chunk-size", "3"]) == 0
+    lines = capsys.readouterr().err.splitlines()
+    assert lines[0] == "sweep grid: 0/12 runs (0 %), 12 to run"
+    pattern = re.compile(r"sweep grid: (\d+)/12 runs \((\d+) %\), 0 failed, [\d.]+ s so far"
+                         r"(, about [\d.]+ s left)?$")
+    matches = [pattern.match(line) for line in lines[1:]]
+    assert all(matches), lines
+    done = [int(m.group(1)) for m in matches]
+    assert done == [3, 6, 9, 12]  # chunks of 3 each cross a tenth of 12 runs
+    assert [int(m.group(2)) for m in matches] == [25, 50, 75, 100]
+    assert all(m.group(3) for m in matches[:-1]) and matches[-1].group(3) is None
+    # --quiet: nothing; a rerun with nothing left: nothing either
+    assert main(["sweep", str(path), "--out", str(tmp_path / "q"), "--quiet"]) == 0
+    assert capsys.readouterr().err == ""
+    assert main(["sweep", str(path), "--out", str(tmp_path / "out")]) == 0
+    assert capsys.readouterr().err == ""
+
+
+def test_progress_lines_every_tenth_or_interval_with_the_time_left():
+    import io
+
+    from pamsim.studies.sweep.run import ProgressLines
+
+    now = [100.0]
+    stream = io.StringIO()
+    lines = ProgressLines("mc", 200, 20, 180, stream=stream, interval_s=30.0,
+                          clock=lambda: now[0])
+    for t, n in ((10.0, 1), (20.0, 1), (35.0, 1), (40.0, 17), (50.0, 1)):
+        now[0] = 100.0 + t
+        lines.update(n)
+    lines.set_postfix(failed=2)
+    now[0] = 160.0
+    lines.close()
+    assert stream.getvalue().splitlines() == [
+        "sweep mc: 20/200 runs (10 %), 180 to run",
+        # 30 s passed (no tenth crossed): 35 s for 3 runs, 177 left -> 2065 s
+        "sweep mc: 23/200 runs (12 %), 0 failed, 35 s so far, about 34 min 25 s left",
+        # the second tenth (40 of 200), 5 s later: 40 s for 20 runs, 160 left -> 320 s
+        "sweep mc: 40/200 runs (20 %), 0 failed, 40 s so far, about 5 min 20 s left",
+        # 41 runs at 50 s: neither; the end: 60 s for 21 runs, 159 left -> 454 s
+        "sweep mc: 41/200 runs (20 %), 2 failed, 1 min 00 s so far, about 7 min 34 s left",
+    ]
+
+
+def test_progress_is_a_bar_on_a_terminal(monkeypatch):
+    from tqdm import tqdm
+
+    from pamsim.studies.sweep.run import ProgressLines, _progress_bar
+
+    sweep = parse_sweep(GRID)
+    monkeypatch.setattr(sys.stderr, "isatty", lambda: True)
+    bar = _progress_bar(sweep, 0, 12, True)
+    assert isinstance(bar, tqdm)
+    bar.close()
+    monkeypatch.setattr(sys.stderr, "isatty", lambda: False)
+    assert isinstance(_progress_bar(sweep, 0, 12, True), ProgressLines)
+    assert _progress_bar(sweep, 0, 12, False) is None
+
+
+@pytest.mark.slow
+def test_progress_lines_of_a_sweep_in_a_process_whose_stderr_is_a_pipe(tmp_path):
+    import subprocess
+
+    path = write(tmp_path, GRID)
+    done = subprocess.run([sys.executable, "-m", "pamsim.cli", "sweep", str(path), "--out",
+                           str(tmp_path / "out"), "--chunk-size", "6"],
+                          capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr
+    lines = [line for line in done.stderr.splitlines() if line.startswith("sweep grid: ")]
+    assert lines[0] == "sweep grid: 0/12 runs (0 %), 12 to run"
+    assert lines[-1].startswith("sweep grid: 12/12 runs (100 %), 0 failed, ")
+    assert "\r" not in done.stderr  # no bar redrawn in place
+    assert "12 done" in done.stdout
 
 
 # --------------------------------------------------------------------------- resuming

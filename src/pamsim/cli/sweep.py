@@ -3,7 +3,8 @@
 ``pamsim sweep SWEEP.toml --out DIR [--scheduler ADDRESS] [--chunk-size N] [--max-runs N]
 [--threads N] [--quiet] [--dry-run]`` runs the runs of the sweep missing from ``DIR``
 (all of them the first time), appending to ``DIR/results.csv``, then prints one summary
-line and writes ``DIR/summary.json``. Rerunning the same command after an interruption
+line and writes ``DIR/summary.json``. Progress goes to stderr: a bar on a terminal, plain
+lines otherwise (a log, ``nohup``, CI), none with ``--quiet``. Rerunning the same command after an interruption
 resumes it. An invalid sweep file, a folder of another sweep or a bad option exits with
 status 2 and one message (:func:`pamsim.cli.main` turns :class:`ValueError` and
 :class:`~pamsim.scenarios.ConfigError` into it); an interruption exits with 130.
@@ -38,7 +39,9 @@ def add_sweep_parser(subparsers) -> None:
                         help="run at most N of the missing runs, then stop (rerun to continue)")
     parser.add_argument("--threads", type=int, default=None, metavar="N",
                         help="threads of the batch kernel (default: all cores)")
-    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    parser.add_argument("--quiet", action="store_true",
+                        help="no progress: a bar on a terminal, else a line per tenth of the "
+                             "sweep (and at least every 30 s) on stderr")
     parser.add_argument("--dry-run", action="store_true",
                         help="validate the sweep, print its runs and parameters, run nothing")
     parser.set_defaults(func=run_sweep_command)

@@ -43,6 +43,14 @@ truncation
 ``info`` of a step holds ``time_s``, ``error_deg``, ``air_used_NL`` and ``command``
 (what the valves received, after any transport delay); after a reset with domain
 randomisation, ``randomized`` holds the drawn plant values by dotted path.
+
+rendering
+    ``render_mode="rgb_array"``: :meth:`KneeTracking.render` returns the knee now as an
+    (320, 320, 3) uint8 RGB image (:mod:`pamsim.envs.render`: the thigh fixed, the
+    shank at the true angle, the two muscles at their lengths and coloured by pressure,
+    the reference angle as a faint line). ``metadata["render_fps"]`` is one frame per
+    step (1 / the control period), the frame rate of a video of every step. The
+    default ``render_mode=None`` draws nothing and allocates nothing.
 """
 from __future__ import annotations
 
@@ -63,6 +71,7 @@ from pamsim.controllers import table
 from pamsim.controllers.pid import PID, pid_update
 from pamsim.engine.dispatch import kernel
 from pamsim.envs.randomization import PlantRandomization
+from pamsim.envs.render import KneeDrawing
 from pamsim.interop.air import AIR, OPENINGS, supply_draw
 from pamsim.params import BAR, PIDParams
 from pamsim.plants import knee
@@ -75,6 +84,13 @@ FAILURE_COST = 90.0**2
 #: Highest supply pressure a scenario accepts [Pa] (``pneumatics.supply_pressure_bar_abs``).
 MAX_SUPPLY = 20.0 * BAR
 N_SENSED = knee.N_MEASUREMENTS
+RENDER_MODES = ("rgb_array",)
+
+
+def _check_render_mode(render_mode) -> None:
+    if render_mode is not None and render_mode not in RENDER_MODES:
+        raise ValueError(f"render_mode must be None (no rendering) or one of "
+                         f"{', '.join(map(repr, RENDER_MODES))}; got {render_mode!r}")
 
 
 
@@ -201,10 +217,12 @@ class KneeRuns:
         self.codes = np.zeros(n, dtype=np.int64)
         self.failed_times = np.zeros(n)
         self._rows = np.arange(n)
+        self.loaded = np.zeros(n, dtype=bool)
 
     def load(self, r: int, run: PreparedRun) -> None:
         """Start run ``r`` at ``run``'s initial state, reading its sensors at instant 0."""
         self.instants[r] = 0
+        self.loaded[r] = True
         self.x[r] = run.x0
         self.p_live[r] = run.p
         self.models[r] = run.model
@@ -272,6 +290,15 @@ class KneeRuns:
         out[:, N_SENSED:] = self.references[self._rows[:, None], index, 0]
         return out
 
+    def frame(self, r: int, drawing: KneeDrawing) -> np.ndarray:
+        """Run ``r`` now (its true state, its plant, its reference) as an RGB image; the
+        scenario's start before the first reset."""
+        if not self.loaded[r]:
+            nominal = self.task.nominal
+            return drawing.frame(nominal.x0, nominal.p, float(nominal.reference[0, 0]))
+        reference = float(self.references[r, self.instants[r], 0])
+        return drawing.frame(self.x[r], self.p_live[r], reference)
+
     def failure_info(self, r: int) -> dict:
         """The failure of run ``r``: reason, code and time [s]."""
         code = int(self.codes[r])
@@ -316,19 +343,19 @@ class KneeTracking(gym.Env):
     resample_noise : bool
         Draw the sensor noise of each episode from the environment's generator (True)
         or keep the scenario's ``disturbances.sensors.seed`` (the noise of ``pamsim run``).
-    render_mode : None
-        No rendering: plot ``pamsim run`` results instead.
+    render_mode : {None, "rgb_array"}
+        None (default): no rendering, at no cost. ``"rgb_array"``: :meth:`render`
+        returns the knee now as an (H, W, 3) uint8 image (:mod:`pamsim.envs.render`).
 
     See the module's documentation for the spaces, the reward and the episode.
     """
 
-    metadata = {"render_modes": []}
+    metadata = {"render_modes": list(RENDER_MODES)}
 
     def __init__(self, scenario=None, *, preview: int = 5, preview_stride: int = 10,
                  air_penalty: float = 0.0, failure_cost: float = FAILURE_COST, randomize=None,
                  resample_noise: bool = True, render_mode: str | None = None):
-        if render_mode is not None:
-            raise ValueError(f"render_mode must be None (no rendering); got {render_mode!r}")
+        _check_render_mode(render_mode)
         self.task = TrackingTask(scenario, preview=preview, preview_stride=preview_stride,
                                  air_penalty=air_penalty, failure_cost=failure_cost,
                                  randomize=randomize, resample_noise=resample_noise)
@@ -336,7 +363,8 @@ class KneeTracking(gym.Env):
         self.action_space = self.task.action_space
         self.observation_space = self.task.observation_space
         self.metadata = {**self.metadata, "render_fps": 1.0 / self.task.control_period}
-        self.render_mode = None
+        self.render_mode = render_mode
+        self._drawing = KneeDrawing() if render_mode == "rgb_array" else None
         self._runs = KneeRuns(self.task, 1)
         self._done = True
 
@@ -379,6 +407,21 @@ class KneeTracking(gym.Env):
         return (runs.observations()[0], float(reward[0]), bool(terminated[0]),
                 bool(truncated[0]), info)
 
+    def render(self) -> np.ndarray | None:
+        """The knee now as an (H, W, 3) uint8 RGB image (``render_mode="rgb_array"``), or
+        None without a render mode.
+
+        The shank is at the true angle and the muscles at the true pressures (what the
+        sensors would read before their noise): ``env.state``, after a model failure the
+        state in which it was found (a part that is not finite is not drawn). Before the
+        first reset: the scenario's start.
+        """
+        if self._drawing is None:
+            gym.logger.warn("render() was called without a render mode: make the environment "
+                            "with render_mode=\"rgb_array\" to get frames")
+            return None
+        return self._runs.frame(0, self._drawing)
+
 
 class KneeTrackingVector(VectorEnv):
     """N :class:`KneeTracking` environments stepped together in one compiled call.
@@ -399,10 +442,11 @@ class KneeTrackingVector(VectorEnv):
         synchronises them, so on a machine that other work keeps busy one thread
         can be the faster (``benchmarks/bench_envs.py`` shows both).
     **kwargs
-        As for :class:`KneeTracking`.
+        As for :class:`KneeTracking`; with ``render_mode="rgb_array"``, :meth:`render`
+        returns a tuple of N frames.
     """
 
-    metadata = {"render_modes": [], "autoreset_mode": AutoresetMode.NEXT_STEP}
+    metadata = {"render_modes": list(RENDER_MODES), "autoreset_mode": AutoresetMode.NEXT_STEP}
 
     def __init__(self, num_envs: int = 1, threads: int | None = None, **kwargs):
         if not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
@@ -411,8 +455,8 @@ class KneeTrackingVector(VectorEnv):
                                     1 <= threads <= numba.config.NUMBA_NUM_THREADS):
             raise ValueError(f"threads must be a whole number in [1, "
                              f"{numba.config.NUMBA_NUM_THREADS}]; got {threads!r}")
-        if kwargs.pop("render_mode", None) is not None:
-            raise ValueError("render_mode must be None (no rendering)")
+        render_mode = kwargs.pop("render_mode", None)
+        _check_render_mode(render_mode)
         self.task = TrackingTask(kwargs.pop("scenario", None), **kwargs)
         self.num_envs = int(num_envs)
         self.scenario = self.task.scenario
@@ -421,7 +465,8 @@ class KneeTrackingVector(VectorEnv):
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.metadata = {**self.metadata, "render_fps": 1.0 / self.task.control_period}
-        self.render_mode = None
+        self.render_mode = render_mode
+        self._drawing = KneeDrawing() if render_mode == "rgb_array" else None
         self._runs = KneeRuns(self.task, self.num_envs, threads)
         self._generators = [seeding.np_random()[0] for _ in range(self.num_envs)]
         self._autoreset = np.zeros(self.num_envs, dtype=bool)
@@ -483,6 +528,16 @@ class KneeTrackingVector(VectorEnv):
         truncated[resetting] = False
         self._autoreset = terminated | truncated
         return runs.observations(), reward, terminated, truncated, infos
+
+    def render(self) -> tuple[np.ndarray, ...] | None:
+        """The N knees now, one (H, W, 3) uint8 RGB image each (``render_mode="rgb_array"``,
+        as ``SyncVectorEnv`` returns its sub-environments' frames), or None without a
+        render mode."""
+        if self._drawing is None:
+            gym.logger.warn("render() was called without a render mode: make the environment "
+                            "with render_mode=\"rgb_array\" to get frames")
+            return None
+        return tuple(self._runs.frame(r, self._drawing) for r in range(self.num_envs))
 
 
 class PIDPolicy:

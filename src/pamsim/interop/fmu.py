@@ -41,7 +41,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import shutil
 import sys
 import tempfile
@@ -59,6 +58,7 @@ from pamsim import __version__
 from pamsim.controllers import table
 from pamsim.engine.dispatch import kernel
 from pamsim.interop.air import supply_draw
+from pamsim.io import atomic_write, json_text
 from pamsim.params import BAR
 from pamsim.plants import knee
 from pamsim.scenarios import ConfigError, Scenario, validate_scenario
@@ -383,7 +383,8 @@ def export_fmu(scenario: Scenario | str | Path, out: str | Path) -> Path:
         FMU's parameters, its duration and control period the default experiment.
     out : str or Path
         The FMU file to write (``knee.fmu``); written under a temporary name and
-        moved into place.
+        moved into place (:func:`pamsim.io.atomic_write`), with the mode of every file
+        pamsim writes (0666 less the umask: 0644 under the usual umask 022).
 
     Returns
     -------
@@ -405,7 +406,8 @@ def export_fmu(scenario: Scenario | str | Path, out: str | Path) -> Path:
         folder = Path(folder)
         script = folder / f"{SCRIPT}.py"
         script.write_text(SCRIPT_TEXT.format(name=MODEL_NAME), encoding="utf-8")
-        (folder / SCENARIO_FILE).write_text(json.dumps(carried.model_dump(mode="json"), indent=1),
+        (folder / SCENARIO_FILE).write_text(json_text(carried.model_dump(mode="json"), indent=1,
+                                                      nulls=False, where=SCENARIO_FILE),
                                             encoding="utf-8")
         try:
             built = FmuBuilder.build_FMU(script, dest=folder / "build" / f"{MODEL_NAME}.fmu",
@@ -414,9 +416,6 @@ def export_fmu(scenario: Scenario | str | Path, out: str | Path) -> Path:
             sys.modules.pop(SCRIPT, None)
             while str(folder) in sys.path:
                 sys.path.remove(str(folder))
-        out.parent.mkdir(parents=True, exist_ok=True)
-        handle, temporary = tempfile.mkstemp(dir=out.parent, suffix=".fmu.tmp")
-        os.close(handle)
-        shutil.copyfile(built, temporary)
-        os.replace(temporary, out)
+        # under a temporary name, then renamed; with the usual mode (0666 less the umask)
+        atomic_write(out, lambda temporary: shutil.copyfile(built, temporary))
     return out

@@ -8,10 +8,18 @@ reference in one parallel batch (with the scenario's disturbances and model
 mismatch), and refits the sampling distribution to the best fifth. The tuned
 gains are reported next to the scenario's own, and checked with each gain
 changed by +-20 %, so that a gain on the edge of instability is visible.
+
+Each gain is searched between its start value / ``span`` and x ``span`` (10 by
+default), within its field's allowed range. A tuned gain within
+:data:`BOUND_TOLERANCE` of a bound of that range is reported with the bound and
+where it comes from (the span, or the field's allowed range): the best value may
+lie beyond a span's bound. A reference whose +-20 % figure is worse with the tuned
+gains than with the start gains is reported too. Both go to the result's ``warnings``,
+printed by ``pamsim tune`` and written to ``tune.json``.
 """
 from __future__ import annotations
 
-import json
+import dataclasses
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -27,6 +35,108 @@ from pamsim.simulation import SimulationError
 #: References of the paper's Table II, by name (pamsim's conventions).
 STANDARD_REFERENCES = {"square": SquareReference(), "triangle": TriangleReference(),
                        "sine": SineReference(), "gait": GaitReference()}
+#: Allowed factors of the search range (``span``, ``--span``) [-], inclusive.
+SPAN_RANGE = (1.1, 1000.0)
+DEFAULT_SPAN = 10.0
+#: A tuned gain within this relative distance of a bound of its search range is at it [-].
+BOUND_TOLERANCE = 0.01
+#: Relative change of every gain in the robustness check [-].
+ROBUSTNESS_STEP = 0.2
+SPAN_LIMIT, ALLOWED_LIMIT = "span", "allowed range"
+
+
+def span_problem(span) -> str | None:
+    """Why ``span`` cannot be a search range factor, or None when it can."""
+    try:
+        value = float(span)
+    except (TypeError, ValueError):
+        value = math.nan
+    if isinstance(span, bool) or not math.isfinite(value) or not (
+            SPAN_RANGE[0] <= value <= SPAN_RANGE[1]):
+        return (f"must be a factor between {SPAN_RANGE[0]:g} and {SPAN_RANGE[1]:g} (each gain "
+                f"is searched between its start value / span and x span); got {span!r}")
+    return None
+
+
+def _tidy(value: float) -> float:
+    """``value`` rounded to 12 significant digits: a product of two typed numbers without
+    its last-bit noise (0.3 x 3 is 0.9, not 0.8999999999999999)."""
+    return float(f"{value:.12g}")
+
+
+def search_range(controller, span: float = DEFAULT_SPAN) -> dict[str, dict]:
+    """Where ``tune_pid`` searches each tunable gain of ``controller``.
+
+    Returns
+    -------
+    dict
+        By gain: ``start`` (the controller's value, at least 1e-3 and inside the allowed
+        range), ``low`` and ``high`` (the bounds searched), and ``low_from``,
+        ``high_from``: ``"span"`` where a bound is start / span or start x span,
+        ``"allowed range"`` where the field's own range is the narrower.
+    """
+    out = {}
+    for name in tunable(controller):
+        allowed_low, allowed_high = gain_range(controller, name)
+        start = min(max(max(gain_of(controller, name), 1e-3), allowed_low), allowed_high)
+        low, high = _tidy(start / span), _tidy(start * span)
+        low_from = high_from = SPAN_LIMIT
+        if allowed_low >= low:
+            low, low_from = max(allowed_low, math.ulp(0.0)), ALLOWED_LIMIT
+        if allowed_high <= high:
+            high, high_from = allowed_high, ALLOWED_LIMIT
+        out[name] = {"start": start, "low": low, "high": high, "low_from": low_from,
+                     "high_from": high_from}
+    return out
+
+
+def at_bound(value: float, bounds: dict, tolerance: float = BOUND_TOLERANCE) -> dict | None:
+    """Whether a tuned gain sits at a bound of its search range (within ``tolerance``,
+    relative), and which: ``{"side": "lower"|"upper", "bound": ..., "from": "span"|"allowed
+    range"}``, or None."""
+    distances = []
+    for side in ("low", "high"):
+        bound = bounds[side]
+        distance = abs(value - bound) / max(abs(bound), 1e-300)
+        if distance <= tolerance:
+            distances.append((distance, side))
+    if not distances:
+        return None
+    side = min(distances)[1]
+    return {"side": "lower" if side == "low" else "upper", "bound": bounds[side],
+            "from": bounds[f"{side}_from"]}
+
+
+def bound_warning(name: str, value: float, where: dict, bounds: dict, span: float) -> str:
+    """One line saying that gain ``name`` sits at a bound, which, and what to do."""
+    if where["from"] == SPAN_LIMIT:
+        how = "/" if where["side"] == "lower" else "x"
+        return (f"{name} = {value:.6g} is at the {where['side']} end of its search range "
+                f"({bounds['start']:.6g} {how} span {span:g} = {where['bound']:.6g}): the best "
+                f"value may lie beyond it; rerun with a larger span (--span), or from tuned.toml")
+    return (f"{name} = {value:.6g} is at the {where['side']} end of its field's allowed range "
+            f"({where['bound']:.6g}): the search cannot go further")
+
+
+def robustness_warnings(result) -> list[str]:
+    """A line per reference whose worst NRMSE with each gain changed by +-20 % is worse
+    with the tuned gains than with the start gains (both figures given)."""
+    out = []
+    for name in result.references:
+        before = result.default_robustness_worst.get(name)
+        after = result.robustness_worst.get(name)
+        if after is None and before is not None:
+            out.append(f"{name}: with each tuned gain changed by +-{100 * ROBUSTNESS_STEP:.0f} %, "
+                       f"a run fails (the start gains' worst NRMSE was {before:.3f} %): the tuned "
+                       "gains sit near the edge of what the loop tolerates")
+        elif after is not None and before is not None and after > before * (1.0 + 1e-9):
+            out.append(f"{name}: the worst NRMSE with each gain changed by "
+                       f"+-{100 * ROBUSTNESS_STEP:.0f} % rose from {before:.3f} % (start gains) "
+                       f"to {after:.3f} % (tuned gains): the tuned gains are more sensitive to a "
+                       "gain error than the start gains; weigh the gain in NRMSE against it")
+    return out
+
+
 def tunable(controller) -> tuple[str, ...]:
     """The gains ``pamsim tune`` searches for this controller (its module's ``TUNABLE``)."""
     from pamsim.controllers import CONTROLLERS
@@ -72,6 +182,9 @@ class TuneResult:
 
     ``robustness_worst`` and ``default_robustness_worst``: per reference, the worst NRMSE
     [%] with each gain changed by +-20 % about the tuned and about the start gains.
+    ``search_range``: by gain, the range searched (:func:`search_range`); ``at_bound``: the
+    tuned gains at a bound of it (:func:`at_bound`); ``warnings``: one line per gain at a
+    bound and per reference whose +-20 % figure got worse.
     """
 
     objective: str
@@ -84,6 +197,10 @@ class TuneResult:
     evaluations: int = 0
     default_robustness_worst: dict = field(default_factory=dict)
     seed: int = 0
+    span: float = DEFAULT_SPAN
+    search_range: dict = field(default_factory=dict)
+    at_bound: dict = field(default_factory=dict)
+    warnings: tuple[str, ...] = ()
 
     def as_dict(self) -> dict:
         """Plain dict for JSON."""
@@ -117,7 +234,7 @@ def _evaluate(scenario: Scenario, gains: np.ndarray, references: list) -> np.nda
 
 def tune_pid(scenario: Scenario, references: dict | None = None, *, objective: str = "mean",
              iterations: int = 6, population: int = 48, seed: int = 0,
-             span: float = 10.0) -> TuneResult:
+             span: float = DEFAULT_SPAN) -> TuneResult:
     """Tune the controller's gains (its ``TUNABLE``: kp, ki, kd for the PID) to minimise
     NRMSE over ``references``.
 
@@ -134,22 +251,33 @@ def tune_pid(scenario: Scenario, references: dict | None = None, *, objective: s
     seed : int
         Seed of the sampling (the result is deterministic for a seed).
     span : float
-        Search range: each gain between its starting value / span and x span
-        (ki, kd from a floor of 1e-3 when they start at 0), within its allowed range.
+        Search range [-]: each gain between its starting value / span and x span
+        (ki, kd from a floor of 1e-3 when they start at 0), within its allowed range;
+        between 1.1 and 1000 (:data:`SPAN_RANGE`). A gain found at a bound is exactly
+        that bound, and reported (``at_bound``, ``warnings``).
+
+    Raises
+    ------
+    ValueError
+        For an unknown objective, a span outside its range, or a controller without
+        tunable gains.
     """
     if objective not in ("mean", "worst"):
         raise ValueError(f"objective must be 'mean' or 'worst'; got {objective!r}")
+    problem = span_problem(span)
+    if problem is not None:
+        raise ValueError(f"span {problem}")
+    span = float(span)
     references = dict(STANDARD_REFERENCES if references is None else references)
     names, refs = tuple(references), list(references.values())
     gains = tunable(scenario.controller)
     if not gains:
         raise ValueError(f"controller {scenario.controller.kind!r} has no gains to tune")
-    start = np.array([max(gain_of(scenario.controller, g), 1e-3) for g in gains])
-    allowed = np.array([gain_range(scenario.controller, g) for g in gains])
-    start = np.clip(start, allowed[:, 0], allowed[:, 1])
-    with np.errstate(divide="ignore"):  # within each gain's allowed range too
-        low = np.maximum(np.log(start / span), np.log(np.maximum(allowed[:, 0], 0.0)))
-        high = np.minimum(np.log(start * span), np.log(allowed[:, 1]))
+    ranges = search_range(scenario.controller, span)
+    start = np.array([ranges[g]["start"] for g in gains])
+    low_value = np.array([ranges[g]["low"] for g in gains])
+    high_value = np.array([ranges[g]["high"] for g in gains])
+    low, high = np.log(low_value), np.log(high_value)
     rng = np.random.default_rng(seed)
     mean, spread = np.log(start), (high - low) / 4.0
     best_gains, best_score, evaluations = start, math.inf, 0
@@ -157,6 +285,10 @@ def tune_pid(scenario: Scenario, references: dict | None = None, *, objective: s
         samples = np.clip(rng.normal(mean, spread, size=(population, len(gains))), low, high)
         samples[0] = np.log(best_gains)  # keep the best so far
         candidates = np.exp(samples)
+        # a sample clipped onto a bound is that bound exactly (exp(log(10)) is not 10)
+        candidates = np.where(samples <= low, low_value, candidates)
+        candidates = np.where(samples >= high, high_value, candidates)
+        candidates[0] = best_gains
         scores = _score(_evaluate(scenario, candidates, refs), objective)
         evaluations += population * len(refs)
         order = np.argsort(scores)
@@ -170,7 +302,8 @@ def tune_pid(scenario: Scenario, references: dict | None = None, *, objective: s
     tuned = _evaluate(scenario, best_gains[None, :], refs)[0]
     factors = np.ones((2 * len(gains), len(gains)))  # each gain +-20 %
     for i in range(len(gains)):
-        factors[2 * i, i], factors[2 * i + 1, i] = 1.2, 0.8
+        factors[2 * i, i] = 1.0 + ROBUSTNESS_STEP
+        factors[2 * i + 1, i] = 1.0 - ROBUSTNESS_STEP
     perturbed = _evaluate(scenario, np.vstack([best_gains[None, :] * factors,
                                                 own * factors]), refs)
     evaluations += (2 + 2 * len(factors)) * len(refs)
@@ -179,15 +312,21 @@ def tune_pid(scenario: Scenario, references: dict | None = None, *, objective: s
         return {n: _finite(v) for n, v in zip(names, np.nanmax(
             np.where(np.isfinite(block), block, np.inf), axis=0))}
 
-    return TuneResult(
+    tuned_gains = {g: float(v) for g, v in zip(gains, best_gains)}
+    edges = {g: where for g in gains
+             if (where := at_bound(tuned_gains[g], ranges[g])) is not None}
+    result = TuneResult(
         objective=objective, references=names,
         default_gains={g: gain_of(scenario.controller, g) for g in gains},
-        tuned_gains={g: float(v) for g, v in zip(gains, best_gains)},
+        tuned_gains=tuned_gains,
         default_nrmse={n: _finite(v) for n, v in zip(names, default)},
         tuned_nrmse={n: _finite(v) for n, v in zip(names, tuned)},
         robustness_worst=worst(perturbed[:len(factors)]),
         default_robustness_worst=worst(perturbed[len(factors):]),
-        evaluations=evaluations, seed=seed)
+        evaluations=evaluations, seed=seed, span=span, search_range=ranges, at_bound=edges)
+    lines = [bound_warning(g, tuned_gains[g], where, ranges[g], span)
+             for g, where in edges.items()]
+    return dataclasses.replace(result, warnings=tuple(lines + robustness_warnings(result)))
 
 
 def _finite(value) -> float | None:
@@ -215,8 +354,13 @@ def report_lines(result: TuneResult) -> list[str]:
                      f"{show(result.robustness_worst[name]):>15}")
     before = ", ".join(f"{k} = {v:.4g}" for k, v in result.default_gains.items())
     after = ", ".join(f"{k} = {v:.4g}" for k, v in result.tuned_gains.items())
-    lines += [f"gains before: {before}", f"gains after:  {after}",
-              f"({result.evaluations} runs, objective: {result.objective} NRMSE)"]
+    lines += [f"gains before: {before}", f"gains after:  {after}"]
+    for name, where in result.at_bound.items():
+        lines.append(f"  {name} is at the {where['side']} bound of its search range "
+                     f"({where['bound']:.6g}, from the {where['from']})")
+    lines.append(f"({result.evaluations} runs, objective: {result.objective} NRMSE, search "
+                 f"range start / {result.span:g} .. x {result.span:g})")
+    lines += [f"warning: {line}" for line in result.warnings]
     return lines
 
 
@@ -230,7 +374,12 @@ def tuned_sources(result: TuneResult) -> dict[str, str]:
             f"{result.objective} NRMSE; mean NRMSE {mean(result.default_nrmse):.3g} -> "
             f"{mean(result.tuned_nrmse):.3g} %; cross-entropy, seed {result.seed}, "
             f"{result.evaluations} runs)")
-    return {f"controller.{g}": f"{text}; start value {result.default_gains[g]:.6g}"
+    def note(g):
+        where = result.at_bound.get(g)
+        return "" if where is None else (f"; at the {where['side']} bound of its search range "
+                                         f"({where['bound']:.6g}, from the {where['from']})")
+
+    return {f"controller.{g}": f"{text}; start value {result.default_gains[g]:.6g}{note(g)}"
             for g in result.tuned_gains}
 
 
@@ -258,11 +407,14 @@ def plot_tuning(scenario: Scenario, result: TuneResult, references: dict):
                 shown = "failed" if value is None else f"{value:.2f} %"
                 ax.plot(run.time, np.degrees(run["theta"]), style, lw=1.0,
                         label=f"{label} (NRMSE {shown})")
-        ax.set_ylabel(f"{name} [deg]")
+        ax.set_title(f"{name} reference", fontsize=9, loc="left")
+        ax.set_ylabel("knee angle [deg]")
         ax.grid(alpha=0.3)
         ax.legend(loc="best", fontsize=8)
     axes[-1, 0].set_xlabel("time [s]")
-    gains = ", ".join(f"{k} = {v:.4g}" for k, v in result.tuned_gains.items())
+    gains = ", ".join(f"{k} = {v:.4g}"
+                      + (" (at a search bound)" if k in result.at_bound else "")
+                      for k, v in result.tuned_gains.items())
     fig.suptitle(f"{scenario.controller.kind} tuning ({result.objective} NRMSE): {gains}", fontsize=10)
     return fig
 
@@ -272,12 +424,12 @@ def write_outputs(out: Path, scenario: Scenario, result: TuneResult,
     """``tune.json``, ``tuned.toml`` (the scenario with the tuned gains, each saying it was
     tuned) and ``tune.png`` (tracking before and after, when ``references`` are given),
     atomically."""
-    from pamsim.io import atomic_write_text
+    from pamsim.io import atomic_write_text, json_text
     from pamsim.plots import save_figure
 
     text = dump_scenario(tuned_scenario(scenario, result), tuned_sources(result))
     figure = plot_tuning(scenario, result, references) if references else None
-    files = [atomic_write_text(out / "tune.json", json.dumps(result.as_dict(), indent=2) + "\n"),
+    files = [atomic_write_text(out / "tune.json", json_text(result.as_dict())),
              atomic_write_text(out / "tuned.toml", text)]
     if figure is not None:
         files.append(save_figure(figure, out / "tune.png"))

@@ -71,11 +71,19 @@ Output folder, :func:`run_sweep`:
 ``results.csv``
     One row per run, appended chunk by chunk as chunks complete (so in completion order,
     not run order): ``run``, one column per parameter (named by its path), ``rmse_deg``,
-    ``mae_deg``, ``nrmse_pct`` (as in :mod:`pamsim.metrics`; empty for a failed run),
-    ``failed`` (True/False) and ``message`` (empty unless failed). After every chunk the
-    file is flushed and fsync'ed: an interruption loses at most the chunks in flight.
+    ``mae_deg``, ``nrmse_pct`` (as in :mod:`pamsim.metrics`), ``air_use_NL`` (the air
+    drawn from the supply [normal litres, ISO 8778]) and ``valve_saturation_pct`` (the
+    share of control instants with a valve command at its limit [%]), both as ``pamsim
+    compare`` counts them, and ``oscillating`` (True/False: a sustained ripple of the angle
+    that the reference does not ask for, :func:`pamsim.diagnostics.oscillation`, the
+    verdict ``pamsim run`` reports; empty when the run is too short to judge: its second
+    half under 0.5 s); these are empty for a failed run; then ``failed`` (True/False) and
+    ``message`` (empty unless failed).
+    After every chunk the file is flushed and fsync'ed: an interruption loses at most the
+    chunks in flight. A chunk keeps its runs' trajectories until their row is computed
+    (80 bytes per run and control instant; a chunk over 2 million instants runs in parts).
 ``summary.json``, ``nrmse.png``
-    Counts, the best run by NRMSE, the 5th, 50th and 95th percentiles of NRMSE, and a
+    Counts (of runs, failed, invalid and oscillating runs), the best run by NRMSE, the 5th, 50th and 95th percentiles of NRMSE, and a
     figure of NRMSE against the swept parameter(s) (one parameter: a curve; two: a map;
     more: a histogram with those percentiles), once the sweep is complete.
 ``.pamsim-sweep.lock``
@@ -86,6 +94,11 @@ Resuming: rerunning the same sweep into the same folder reads ``results.csv``, d
 incomplete last line (the trace of an interrupted append), and runs only the runs missing
 from it. A folder whose ``sweep.json`` holds a different definition is refused with the
 fields that differ.
+
+Progress (``progress=True``, ``pamsim sweep`` without ``--quiet``) goes to stderr: a bar
+on a terminal, else (a log file, ``nohup``, CI) plain lines, one per tenth of the sweep and
+one at least every 30 s, with the runs done of the total, the failures and an estimate
+of the time left.
 
 Examples: ``examples/sweeps/sweep_valve_friction.toml`` (a grid over valve area and viscous
 friction) and ``examples/sweeps/sweep_uncertainty.toml`` (Monte Carlo, +-10 % on the plant).

@@ -7,7 +7,6 @@ the summary and, once the sweep is complete, the figure.
 from __future__ import annotations
 
 import dataclasses
-import json
 import math
 import re
 import sys
@@ -19,10 +18,11 @@ from pathlib import Path
 import numpy as np
 
 from pamsim.config_io import ConfigError
-from pamsim.io import atomic_write_text
+from pamsim.io import atomic_write_text, json_text
 from pamsim.scenarios import Scenario
 from pamsim.studies.sweep.spec import Sweep
 from pamsim.studies.sweep.store import (
+    FAILED_INDEX,
     FIGURE_FILE,
     RESULTS_FILE,
     SPEC_FILE,
@@ -37,6 +37,12 @@ from pamsim.studies.sweep.summary import SweepSummary, _best, _percentiles, _pla
 
 DEFAULT_CHUNK_SIZE = 64
 INVALID_PREFIX, CANNOT_RUN_PREFIX = "invalid scenario: ", "cannot run: "
+#: Most control instants x runs of one batch: a chunk keeps its runs' trajectories (80 bytes
+#: an instant) for the air and valve columns, so a larger chunk is run in parts.
+MAX_TRAJECTORY_ROWS = 2_000_000
+#: Plain progress lines (stderr not a terminal): one per tenth of the sweep, and one at
+#: least every PROGRESS_INTERVAL_S seconds while chunks complete.
+PROGRESS_INTERVAL_S = 30.0
 
 
 # --------------------------------------------------------------------------- running chunks
@@ -64,19 +70,52 @@ def _one_line(text: str) -> str:
     return " ".join(str(text).split())
 
 
+def failed_row(run: int, message: str) -> tuple:
+    """The row of a run that failed or could not run: no metrics, ``failed`` True."""
+    return (run, math.nan, math.nan, math.nan, math.nan, math.nan, None, True, message)
+
+
+def run_row(run: int, scenario: Scenario, batch, j: int) -> tuple:
+    """The row of run ``run``, the ``j``-th of ``batch`` (run with trajectories).
+
+    The metrics are the batch's; ``air_use_NL`` and ``valve_saturation_pct`` are
+    computed by the code of ``pamsim compare`` (:mod:`pamsim.studies.compare`), and
+    ``oscillating`` is the verdict of :func:`pamsim.diagnostics.oscillation`, the one
+    ``pamsim run`` reports: None (an empty cell) when the run is too short to judge.
+    """
+    from pamsim.diagnostics import oscillation
+    from pamsim.studies.compare import Run, _row
+
+    compared = _row(Run("", "", "", scenario), batch, j)
+    time = batch.time
+    verdict = oscillation(time, scenario.reference.sample(time), batch.trajectories[j][:, 0],
+                          batch.commands[j][:, 0])
+    return (run, *(float(v) for v in batch.metrics[j]), float(compared["air_use_NL"]),
+            float(compared["valve_saturation_pct"]),
+            verdict.oscillating if verdict.judged else None, False, "")
+
+
 def run_chunk(chunk: Chunk) -> list[tuple]:
-    """Simulate a chunk: ``(run, rmse_deg, mae_deg, nrmse_pct, failed, message)`` per run.
+    """Simulate a chunk: ``(run, rmse_deg, mae_deg, nrmse_pct, air_use_NL,
+    valve_saturation_pct, oscillating, failed, message)`` per run.
 
     Runs on a Dask worker as well as in-process. A chunk that
     :func:`~pamsim.batch.simulate_batch` refuses as a whole (a run that cannot start at
     rest, a duration that is not a whole number of control periods) is run one by one so
-    that only the runs at fault are recorded as failed.
+    that only the runs at fault are recorded as failed. A chunk whose trajectories would
+    exceed :data:`MAX_TRAJECTORY_ROWS` instants is run in halves.
     """
     from pamsim.batch import simulate_batch
 
     if not chunk.scenarios:
         return list(chunk.rows)
     first = chunk.scenarios[0].simulation
+    instants = first.duration_s * chunk.scenarios[0].controller.sample_rate_hz + 1.0
+    if len(chunk.runs) > 1 and len(chunk.runs) * instants > MAX_TRAJECTORY_ROWS:
+        half = len(chunk.runs) // 2
+        return [row for part in (slice(None, half), slice(half, None))
+                for row in run_chunk(Chunk(chunk.runs[part], chunk.scenarios[part],
+                                           threads=chunk.threads))]
     try:
         with _KERNEL_LOCK:
             result = simulate_batch(
@@ -84,24 +123,23 @@ def run_chunk(chunk: Chunk) -> list[tuple]:
                 [s.reference for s in chunk.scenarios], start=[s.start for s in chunk.scenarios],
                 duration=first.duration_s, time_step=first.time_step_s, method=first.method,
                 pressure_margin=first.pressure_margin, threads=chunk.threads,
-                models=[s.controller_model() for s in chunk.scenarios],
+                trajectories=True, models=[s.controller_model() for s in chunk.scenarios],
                 disturbances=[s.active_disturbances() for s in chunk.scenarios])
     except ValueError as error:
         if len(chunk.runs) == 1:
             message = CANNOT_RUN_PREFIX + _RUN_PREFIX.sub("", _one_line(error))
-            return [(chunk.runs[0], math.nan, math.nan, math.nan, True, message)]
+            return [failed_row(chunk.runs[0], message)]
         rows = []
         for run, scenario in zip(chunk.runs, chunk.scenarios):
             rows += run_chunk(Chunk((run,), (scenario,), threads=chunk.threads))
         return rows
     messages = dict(zip(np.flatnonzero(result.failed).tolist(), result.messages))
     rows = []
-    for i, run in enumerate(chunk.runs):
+    for i, (run, scenario) in enumerate(zip(chunk.runs, chunk.scenarios)):
         if result.failed[i]:
-            rows.append((run, math.nan, math.nan, math.nan, True,
-                         _one_line(_RUN_PREFIX.sub("", messages[i]))))
+            rows.append(failed_row(run, _one_line(_RUN_PREFIX.sub("", messages[i]))))
         else:
-            rows.append((run, *(float(v) for v in result.metrics[i]), False, ""))
+            rows.append(run_row(run, scenario, result, i))
     return rows
 
 
@@ -120,7 +158,7 @@ def _chunks(sweep: Sweep, runs: Iterable[int], chunk_size: int,
             scenario = sweep.scenario(run)
         except ConfigError as error:
             message = INVALID_PREFIX + _one_line("; ".join(error.problems))
-            invalid.append((run, math.nan, math.nan, math.nan, True, message))
+            invalid.append(failed_row(run, message))
             if len(invalid) == chunk_size:
                 yield Chunk(tuple(r[0] for r in invalid), rows=tuple(invalid))
                 invalid = []
@@ -216,7 +254,9 @@ def run_sweep(sweep: Sweep, out: str | Path, *, scheduler: str | None = None,
     threads : int, optional
         Threads of the batch kernel (default: every core of the process or worker).
     progress : bool
-        Show a progress bar on stderr (only when stderr is a terminal).
+        Show progress on stderr: a bar when stderr is a terminal, else plain lines (one
+        per tenth of the sweep, and one at least every 30 s while chunks complete) with
+        the runs done of the total, the failures and an estimate of the time left.
     figure : bool
         Write ``nrmse.png`` once the sweep is complete.
 
@@ -266,7 +306,7 @@ def _run_claimed(sweep, out, file, done_before, dropped, client, started, *, chu
     pending = [run for run in range(sweep.n_runs) if run not in done_before]
     if max_runs is not None:
         pending = pending[:max_runs]
-    bar = _progress_bar(sweep, len(done_before), progress)
+    bar = _progress_bar(sweep, len(done_before), len(pending), progress)
     done = failed_now = 0
     try:
         chunks = _chunks(sweep, pending, chunk_size, threads)
@@ -274,7 +314,7 @@ def _run_claimed(sweep, out, file, done_before, dropped, client, started, *, chu
         for rows in results:
             _append(file, sweep, rows)
             done += len(rows)
-            failed_now += sum(1 for row in rows if row[4])
+            failed_now += sum(1 for row in rows if row[FAILED_INDEX])
             if bar is not None:
                 bar.set_postfix(failed=failed_now, refresh=False)
                 bar.update(len(rows))
@@ -299,15 +339,95 @@ def _run_claimed(sweep, out, file, done_before, dropped, client, started, *, chu
         invalid=int(frame["message"].fillna("").str.startswith(INVALID_PREFIX).sum()),
         best=_best(frame, sweep), wall_time_s=_time.perf_counter() - started,
         scheduler=scheduler or "local", files=tuple(files), dropped_bytes=dropped,
-        nrmse_percentiles=_percentiles(frame))
-    atomic_write_text(out / SUMMARY_FILE, json.dumps(summary.as_dict(), indent=2,
-                                                     default=_plain) + "\n")
+        nrmse_percentiles=_percentiles(frame),
+        oscillating=int(frame["oscillating"].eq(True).sum()))  # NaN for a failed run
+    atomic_write_text(out / SUMMARY_FILE, json_text(summary.as_dict(), default=_plain))
     return summary
 
 
-def _progress_bar(sweep: Sweep, initial: int, enabled: bool):
-    if not enabled or not sys.stderr.isatty():
+class ProgressLines:
+    """Progress as plain lines on a stream that is not a terminal (a log, nohup, CI).
+
+    The interface of the part of ``tqdm`` that :func:`run_sweep` uses (``update``,
+    ``set_postfix``, ``close``). A line is printed when the runs done reach another tenth
+    of the sweep, or when ``interval_s`` has passed since the last line, and at the end::
+
+        sweep grid: 6/12 runs (50 %), 0 failed, 3.1 s so far, about 3.1 s left
+
+    The time left is the time per run of this call so far times the runs it has left.
+    """
+
+    def __init__(self, name: str, total: int, initial: int, pending: int, *, stream=None,
+                 interval_s: float = PROGRESS_INTERVAL_S, clock=_time.monotonic):
+        self.name, self.total, self.n = name, total, initial
+        self.left = pending
+        self.stream = sys.stderr if stream is None else stream
+        self.interval_s, self.clock = interval_s, clock
+        self.started = self.last = clock()
+        self.failed = 0
+        self._tenth = self._tenths(initial)
+        self._done_here = 0
+        self._closed = False
+        self._write("started")
+
+    def _tenths(self, n: int) -> int:
+        return 10 * n // self.total if self.total else 10
+
+    def set_postfix(self, failed: int = 0, refresh: bool = False) -> None:
+        """Record the failures so far (this call's)."""
+        self.failed = failed
+
+    def update(self, n: int) -> None:
+        """``n`` more runs are done."""
+        self.n += n
+        self._done_here += n
+        self.left = max(self.left - n, 0)
+        now = self.clock()
+        tenth = self._tenths(self.n)
+        if tenth > self._tenth or now - self.last >= self.interval_s:
+            self._tenth = tenth
+            self._write()
+
+    def close(self) -> None:
+        """Print the last line, unless the last update printed it."""
+        if not self._closed:
+            self._closed = True
+            if self._done_here and self.n != self._printed:
+                self._write()
+
+    def _write(self, note: str | None = None) -> None:
+        now = self.clock()
+        self.last = now
+        self._printed = self.n
+        share = 100.0 * self.n / self.total if self.total else 100.0
+        text = f"sweep {self.name}: {self.n}/{self.total} runs ({share:.0f} %)"
+        if note is not None:
+            text += f", {self.left} to run"
+        else:
+            elapsed = now - self.started
+            text += f", {self.failed} failed, {_duration(elapsed)} so far"
+            if self.left and self._done_here:
+                text += f", about {_duration(elapsed / self._done_here * self.left)} left"
+        print(text, file=self.stream, flush=True)
+
+
+def _duration(seconds: float) -> str:
+    """``42 s``, ``3 min 20 s``, ``2 h 05 min``."""
+    seconds = max(0.0, float(seconds))
+    if seconds < 60.0:
+        return f"{seconds:.1f} s" if seconds < 10.0 else f"{seconds:.0f} s"
+    minutes = int(seconds // 60.0)
+    if minutes < 60:
+        return f"{minutes} min {int(seconds - 60 * minutes):02d} s"
+    return f"{minutes // 60} h {minutes % 60:02d} min"
+
+
+def _progress_bar(sweep: Sweep, initial: int, pending: int, enabled: bool):
+    """A tqdm bar on a terminal, plain :class:`ProgressLines` otherwise (None: no progress)."""
+    if not enabled or not pending:
         return None
+    if not sys.stderr.isatty():
+        return ProgressLines(sweep.name, sweep.n_runs, initial, pending)
     from tqdm import tqdm
 
     return tqdm(total=sweep.n_runs, initial=initial, desc=sweep.name, unit="run",

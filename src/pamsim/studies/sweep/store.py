@@ -20,12 +20,22 @@ import numpy as np
 
 from pamsim.batch import METRIC_NAMES
 from pamsim.config_io import shorten
-from pamsim.io import atomic_write_text
+from pamsim.io import atomic_write_text, json_text
 from pamsim.studies.sweep.spec import SWEEP_FORMAT, Sweep
 
 SPEC_FILE, RESULTS_FILE, SUMMARY_FILE, FIGURE_FILE = (
     "sweep.json", "results.csv", "summary.json", "nrmse.png")
-TAIL_COLUMNS = (*METRIC_NAMES, "failed", "message")
+#: Columns after the parameters': Table II's metrics, the air drawn from the supply [NL,
+#: ISO 8778] and the share of control instants with a valve command at its limit [%] (as
+#: ``pamsim compare`` counts them), whether the loop oscillated
+#: (:func:`pamsim.diagnostics.oscillation`, as ``pamsim run`` reports it; empty when the
+#: run is too short to judge), then ``failed`` and ``message``.
+TAIL_COLUMNS = (*METRIC_NAMES, "air_use_NL", "valve_saturation_pct", "oscillating", "failed",
+                "message")
+#: Where ``failed`` sits in a row of :func:`~pamsim.studies.sweep.run.run_chunk`.
+FAILED_INDEX = 1 + TAIL_COLUMNS.index("failed")
+#: The tail of a results file of pamsim before air use, saturation and oscillation.
+_EARLIER_TAIL = (*METRIC_NAMES, "failed", "message")
 
 
 # --------------------------------------------------------------------------- the results file
@@ -73,6 +83,11 @@ def _scan_results(path: Path, sweep: Sweep) -> _Scan:
         if header.startswith(data):  # empty, or interrupted while writing the header
             return _Scan(set(), 0, len(data), False)
         first = data.split(b"\n", 1)[0].decode("utf-8", "replace")
+        earlier = _csv_text([["run", *sweep.names, *_EARLIER_TAIL]]).strip()
+        if first.strip() == earlier:
+            raise ValueError(f"{path} was written by an earlier pamsim, without the columns "
+                             "air_use_NL, valve_saturation_pct and oscillating; it cannot be "
+                             "resumed: use another --out folder (its runs are rerun there)")
         raise ValueError(f"{path}: its header ({first}) is not this sweep's "
                          f"({header.decode().strip()}); use another --out folder")
     n_columns, n_runs = len(_header(sweep)), sweep.n_runs
@@ -104,7 +119,7 @@ def _parse_row(line: bytes, n_columns: int, n_runs: int) -> int | None:
     try:
         fields = next(csv.reader([line.decode("utf-8").rstrip("\n")]))
         run = int(fields[0])
-    except (UnicodeDecodeError, StopIteration, ValueError, IndexError):
+    except (UnicodeDecodeError, StopIteration, ValueError, IndexError, csv.Error):
         return None
     if len(fields) != n_columns or not 0 <= run < n_runs or fields[-2] not in ("True", "False"):
         return None
@@ -148,9 +163,11 @@ def _open_results(path: Path, sweep: Sweep) -> tuple[typing.BinaryIO, set[int], 
 
 def _append(file, sweep: Sweep, rows: list[tuple]) -> None:
     table = []
-    for run, rmse, mae, nrmse, failed, message in sorted(rows):
+    for run, rmse, mae, nrmse, air, saturation, oscillating, failed, message in sorted(
+            rows, key=lambda row: row[0]):
         values = [_cell(v) for v in sweep.overrides(run).values()]
-        table.append([run, *values, _cell(rmse), _cell(mae), _cell(nrmse), bool(failed),
+        table.append([run, *values, *(_cell(v) for v in (rmse, mae, nrmse, air, saturation)),
+                      "" if oscillating is None else bool(oscillating), bool(failed),
                       message])
     file.write(_csv_text(table).encode("utf-8"))
     file.flush()
@@ -245,7 +262,8 @@ def _claim_folder(sweep: Sweep, out: Path) -> None:
         if (out / RESULTS_FILE).exists():
             raise ValueError(f"{out} has a {RESULTS_FILE} but no {SPEC_FILE}: not a pamsim "
                              "sweep folder; use another --out folder")
-        atomic_write_text(spec_path, json.dumps(_spec_record(sweep), indent=2) + "\n")
+        atomic_write_text(spec_path, json_text(_spec_record(sweep), nulls=False,
+                                               where=str(spec_path)))
         return
     try:
         recorded = json.loads(spec_path.read_text(encoding="utf-8"))
@@ -265,5 +283,5 @@ def _claim_folder(sweep: Sweep, out: Path) -> None:
                          f"{recorded.get('numpy_version')}); use another --out folder")
 
 
-__all__ = ["FIGURE_FILE", "LOCK_FILE", "RESULTS_FILE", "SPEC_FILE", "SUMMARY_FILE",
-           "TAIL_COLUMNS", "completed_runs"]
+__all__ = ["FAILED_INDEX", "FIGURE_FILE", "LOCK_FILE", "RESULTS_FILE", "SPEC_FILE",
+           "SUMMARY_FILE", "TAIL_COLUMNS", "completed_runs"]

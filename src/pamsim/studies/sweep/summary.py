@@ -20,7 +20,8 @@ class SweepSummary:
     the smallest NRMSE (by RMSE if no run has an NRMSE) with its parameter values;
     ``dropped_bytes`` is the size of the incomplete last row an interruption had left;
     ``nrmse_percentiles`` the 5th, 50th and 95th percentiles of NRMSE [%] over the runs
-    that did not fail (the lines of the histogram of ``nrmse.png``), None if none has one.
+    that did not fail (the lines of the histogram of ``nrmse.png``), None if none has one;
+    ``oscillating`` counts the runs whose loop oscillated (column ``oscillating``).
     """
 
     name: str
@@ -37,6 +38,7 @@ class SweepSummary:
     files: tuple[str, ...]
     dropped_bytes: int = 0
     nrmse_percentiles: dict | None = None
+    oscillating: int = 0
 
     @property
     def complete(self) -> bool:
@@ -54,6 +56,8 @@ class SweepSummary:
                 f"{self.failed} failed")
         if self.invalid:
             text += f" ({self.invalid} invalid)"
+        if self.oscillating:
+            text += f", {self.oscillating} oscillating"
         if self.dropped_bytes:
             text += " (an incomplete last row, left by an interruption, was dropped and rerun)"
         if not self.complete:
@@ -80,8 +84,9 @@ def _read_results(path: Path, sweep: Sweep):
     import pandas as pd
 
     frame = pd.read_csv(path, keep_default_na=False, na_values=[""],
-                        dtype={"message": str, "failed": str})
+                        dtype={"message": str, "failed": str, "oscillating": str})
     frame["failed"] = frame["failed"] == "True"
+    frame["oscillating"] = frame["oscillating"].map({"True": True, "False": False})
     return frame.sort_values("run").reset_index(drop=True)
 
 
@@ -93,6 +98,9 @@ def _best(frame, sweep: Sweep) -> dict | None:
             row = ranked.loc[ranked[key].idxmin()]
             return {"run": int(row["run"]), "ranked_by": key,
                     **{m: float(row[m]) for m in METRIC_NAMES},
+                    "air_use_NL": float(row["air_use_NL"]),
+                    "valve_saturation_pct": float(row["valve_saturation_pct"]),
+                    "oscillating": _flag(row["oscillating"]),
                     "parameters": {name: _plain(row[name]) for name in sweep.names}}
     return None
 
@@ -106,6 +114,12 @@ def _percentiles(frame) -> dict | None:
     if values.size == 0:
         return None
     return {str(q): float(np.percentile(values, q)) for q in PERCENTILES}
+
+
+def _flag(value) -> bool | None:
+    """A True/False cell as a bool; an empty one (not judged, or failed) as None."""
+    return None if value is None or (isinstance(value, float) and np.isnan(value)) else bool(
+        value)
 
 
 def _plain(value):
