@@ -211,11 +211,12 @@ def test_a_saturated_oscillating_loop_is_reported(tmp_path):
     assert len(metrics["warnings"]) == 2
 
 
-def test_the_default_loop_is_healthy():
+def test_the_default_loop_does_not_saturate():
+    """Its small limit cycle is the oscillation verdict's (tests/test_health_signals.py)."""
     scenario = Scenario(reference=SineReference(), simulation={"duration_s": 4.0})
     health = loop_health(scenario.run(), scenario.controller)
-    assert health.saturation_share < 0.05 and not health.oscillating
-    assert health.warnings() == []
+    assert health.saturation_share < 0.05
+    assert not any("sat at a limit" in w for w in health.warnings())
     # the reference's direction changes: a 0.5 Hz sine turns twice a period
     assert health.reference_reversals_per_s == pytest.approx(1.0, abs=0.3)
 
@@ -228,12 +229,14 @@ def test_loop_health_counts_by_hand():
     t = np.arange(1001) * 1e-3
     ref = np.radians(30 * np.sin(2 * np.pi * 0.5 * t))
     bang = np.where(np.arange(t.size) % 20 < 10, 1.0, -1.0)  # 50 Hz, 100 reversals/s
-    fake = {"time": t, "command": bang, "reference": ref}
+    fake = {"time": t, "command": bang, "reference": ref,
+            "theta": ref + np.radians(0.5) * np.sin(2 * np.pi * 50.0 * t)}  # the joint ripples
     health = loop_health(_Signals(fake), PIDParams())
     assert health.saturation_share == 1.0
     assert health.command_reversals_per_s == pytest.approx(99.0 / 1.0, abs=1.0)
     assert health.oscillating
-    calm = loop_health(_Signals({**fake, "command": np.full(t.size, 0.2)}), PIDParams())
+    calm = loop_health(_Signals({**fake, "command": np.full(t.size, 0.2), "theta": ref}),
+                       PIDParams())
     assert calm.saturation_share == 0.0 and calm.command_reversals_per_s == 0.0
     assert not calm.oscillating
 

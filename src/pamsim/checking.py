@@ -1,16 +1,22 @@
 """``pamsim check``: validate any file pamsim reads, and say what kind it is.
 
-Three kinds of TOML file, told apart by their top-level keys:
+Four kinds of TOML file, told apart by their top-level keys:
 
 - a **rig scenario** has a ``[rig]`` table (:mod:`pamsim.scenarios.rig`; run it with
   ``pamsim rig``);
+- a **comparison file** has ``[controllers]``, ``[references]`` or ``[cases]``
+  (:mod:`pamsim.studies.compare`; ``pamsim compare``);
 - a **sweep** has ``kind`` (grid, random, monte-carlo), ``scenario``, ``samples``,
   ``[[parameters]]`` or ``[monte_carlo]`` (:mod:`pamsim.studies.sweep`; ``pamsim sweep``);
 - anything else is a **knee scenario** (:mod:`pamsim.scenarios`; ``pamsim run``).
 
 A knee scenario is checked as ``pamsim run`` would check it before integrating
 (:func:`pamsim.preflight.preflight`), and a reference beyond the joint's reach is a
-warning (:func:`pamsim.diagnostics.reference_warnings`).
+warning (:func:`pamsim.diagnostics.reference_warnings`). A comparison file is checked
+as ``pamsim compare`` checks it: every run (controller x reference x case) built and
+checked as a scenario, with the reach warnings once each
+(:func:`pamsim.studies.compare.compare_warnings`). The summary line names the command
+that runs the file.
 """
 from __future__ import annotations
 
@@ -26,12 +32,17 @@ class FileError(ConfigError):
     kind = "configuration file"
 
 SWEEP_KEYS = ("kind", "scenario", "samples", "parameters", "monte_carlo", "seed")
+COMPARE_KEYS = ("controllers", "references", "cases")
 RUN_COMMANDS = {"knee": "pamsim run {path} --out DIR", "rig": "pamsim rig {path} --out DIR",
-                "sweep": "pamsim sweep {path} --out DIR"}
+                "sweep": "pamsim sweep {path} --out DIR",
+                "compare": "pamsim compare {path} --out DIR"}
+KIND_NAMES = {"knee": "a knee scenario", "rig": "a rig scenario", "sweep": "a sweep file",
+              "compare": "a comparison file"}
 
 
 def file_kind(path: str | Path) -> str:
-    """``"knee"``, ``"rig"`` or ``"sweep"``: the kind of a TOML file pamsim reads.
+    """``"knee"``, ``"rig"``, ``"compare"`` or ``"sweep"``: the kind of a TOML file pamsim
+    reads.
 
     Raises
     ------
@@ -41,6 +52,8 @@ def file_kind(path: str | Path) -> str:
     data = read_toml(path, FileError)
     if "rig" in data:
         return "rig"
+    if any(key in data for key in COMPARE_KEYS):  # before the sweep: both may name a scenario
+        return "compare"
     if any(key in data for key in SWEEP_KEYS):
         return "sweep"
     return "knee"
@@ -56,7 +69,8 @@ class CheckReport:
 
 
 def check_file(path: str | Path) -> CheckReport:
-    """Validate a scenario, rig scenario or sweep file as the command that runs it would.
+    """Validate a scenario, rig scenario, sweep or comparison file as the command that runs
+    it would.
 
     Raises
     ------
@@ -77,6 +91,15 @@ def check_file(path: str | Path) -> CheckReport:
         return CheckReport(kind, f"{path}: valid {sweep.kind} sweep {sweep.name!r}, "
                                  f"{sweep.n_runs} runs over {len(sweep.parameters)} parameter(s) "
                                  f"(run it with `{RUN_COMMANDS[kind].format(path=path)}`)")
+    if kind == "compare":
+        from pamsim.studies.compare import compare_warnings, counts_text, load_compare_spec
+
+        spec, runs = load_compare_spec(path)
+        return CheckReport(kind, f"{path}: valid comparison {spec.name!r}, {len(runs)} runs "
+                                 f"({counts_text(runs)}), each checked as pamsim run checks a "
+                                 f"scenario (run it with "
+                                 f"`{RUN_COMMANDS[kind].format(path=path)}`)",
+                           compare_warnings(runs))
     from pamsim.diagnostics import reference_warnings
     from pamsim.preflight import preflight
     from pamsim.scenarios import load_scenario
@@ -84,7 +107,8 @@ def check_file(path: str | Path) -> CheckReport:
     scenario = load_scenario(path)
     preflight(scenario, str(path))
     return CheckReport(kind, f"{path}: valid scenario {scenario.name!r} "
-                             f"({scenario.reference.kind} reference)",
+                             f"({scenario.reference.kind} reference; run it with "
+                             f"`{RUN_COMMANDS[kind].format(path=path)}`)",
                        reference_warnings(scenario))
 
 
@@ -92,6 +116,5 @@ def refuse_other_kind(path: str | Path, expected: str) -> None:
     """Raise a ValueError pointing to the right command if ``path`` is not ``expected``."""
     kind = file_kind(path)
     if kind != expected:
-        names = {"knee": "a knee scenario", "rig": "a rig scenario", "sweep": "a sweep file"}
-        raise ValueError(f"{path}: {names[kind]}, not {names[expected]}; run it with "
+        raise ValueError(f"{path}: {KIND_NAMES[kind]}, not {KIND_NAMES[expected]}; run it with "
                          f"`{RUN_COMMANDS[kind].format(path=path)}`")

@@ -22,7 +22,7 @@ def _warn(lines) -> None:
 def _cmd_run(args) -> int:
     from pamsim.checking import refuse_other_kind
     from pamsim.diagnostics import loop_health, reachable_range, reference_warnings
-    from pamsim.io import atomic_write_text
+    from pamsim.io import atomic_write_text, json_text
     from pamsim.plots import save_figure
     from pamsim.preflight import preflight
     from pamsim.scenarios import load_scenario
@@ -45,7 +45,7 @@ def _cmd_run(args) -> int:
                "reachable_range_deg": [math.degrees(low), math.degrees(high)],
                "warnings": warnings, "stats": result.stats}
     result.to_csv(out / "timeseries.csv")
-    atomic_write_text(out / "metrics.json", json.dumps(summary, indent=2) + "\n")
+    atomic_write_text(out / "metrics.json", json_text(summary))
     save_figure(figure, out / "figure.png")
     print(f"{scenario.name}: RMSE {metrics.rmse_deg:.3f} deg, max |e| {metrics.mae_deg:.3f} deg, "
           f"NRMSE {metrics.nrmse_text()}  -> {out}/timeseries.csv, metrics.json, figure.png")
@@ -69,16 +69,20 @@ def _cmd_check(args) -> int:
     from pamsim.checking import check_file
 
     report = check_file(args.scenario)
-    print(report.summary)
+    summary = report.summary
+    if report.kind == "knee" and "pamsim run" not in summary:
+        from pamsim.checking import RUN_COMMANDS
+
+        summary += f" (run it with `{RUN_COMMANDS['knee'].format(path=args.scenario)}`)"
+    print(summary)
     _warn(report.warnings)
     return 0
 
 
 def _cmd_defaults(args) -> int:
-    from pamsim.scenarios import dump_scenario
-    from pamsim.studies.paper import paper_scenarios
+    from pamsim.scenarios import dump_defaults
 
-    sys.stdout.write(dump_scenario(paper_scenarios()[args.reference]))
+    sys.stdout.write(dump_defaults(args.reference))
     return 0
 
 
@@ -93,7 +97,13 @@ def _cmd_bench(args) -> int:
 
 def _cmd_tune(args) -> int:
     from pamsim.scenarios import load_scenario
-    from pamsim.studies.tune import STANDARD_REFERENCES, report_lines, tune_pid, write_outputs
+    from pamsim.studies.tune import (
+        STANDARD_REFERENCES,
+        report_lines,
+        span_problem,
+        tune_pid,
+        write_outputs,
+    )
 
     scenario = load_scenario(args.scenario)
     references = {}
@@ -113,11 +123,14 @@ def _cmd_tune(args) -> int:
         raise ValueError("--references: name at least one reference")
     if args.iterations < 1 or args.population < 4:
         raise ValueError("--iterations must be at least 1 and --population at least 4")
+    problem = span_problem(args.span)
+    if problem is not None:
+        raise ValueError(f"--span {problem}")
     print(f"tuning on {', '.join(references)}"
           + (" (the scenario's reference)" if args.references is None and chosen == "scenario"
              else ""))
     result = tune_pid(scenario, references, objective=args.objective, iterations=args.iterations,
-                      population=args.population, seed=args.seed)
+                      population=args.population, seed=args.seed, span=args.span)
     print("\n".join(report_lines(result)))
     if args.out:
         files = write_outputs(Path(args.out), scenario, result, references)
@@ -126,23 +139,50 @@ def _cmd_tune(args) -> int:
 
 
 def _cmd_compare(args) -> int:
-    from pamsim.studies.compare import load_compare, run_compare, write_compare
+    from pamsim.checking import refuse_other_kind
+    from pamsim.studies.compare import (
+        compare_warnings,
+        counts_text,
+        load_compare,
+        run_compare,
+        run_label,
+        write_compare,
+    )
 
     check_out_folder(args.out)
     out = Path(args.out)
-    runs = load_compare(args.compare)
-    print(f"{args.compare}: {len(runs)} runs "
-          f"({len({r.controller for r in runs})} controllers x "
-          f"{len({r.reference for r in runs})} references x {len({r.case for r in runs})} cases)")
+    refuse_other_kind(args.compare, "compare")
+    runs = load_compare(args.compare)  # every run checked as pamsim run checks a scenario
+    print(f"{args.compare}: {len(runs)} runs ({counts_text(runs)})")
+    _warn(compare_warnings(runs))
     rows = run_compare(runs, progress=not args.quiet)
     files = write_compare(out, runs, rows, Path(args.compare).stem)
     print(f"{'controller':<18} {'reference':<10} {'case':<10} {'RMSE deg':>9} {'NRMSE %':>8} "
-          f"{'air NL':>7}")
+          f"{'air NL':>7}  oscillates")
     for row in rows:
+        verdict = {True: "yes", False: "no", None: "-"}[row["oscillating"]]
         print(f"{row['controller']:<18} {row['reference']:<10} {row['disturbance']:<10} "
-              f"{row['rmse_deg']:9.3f} {row['nrmse_pct']:8.3f} {row['air_use_NL']:7.2f}"
-              + (f"  FAILED: {row['failed']}" if row["failed"] else ""))
-    print(f"wrote {len(files)} files to {out}/: compare.csv, compare.png, winners/")
+              f"{row['rmse_deg']:9.3f} {row['nrmse_pct']:8.3f} {row['air_use_NL']:7.2f}  "
+              f"{verdict}" + (f"  FAILED: {row['failed']}" if row["failed"] else ""))
+    ringing = [r for r in rows if r["oscillating"]]
+    if ringing:
+        _warn([f"the loop oscillates in {len(ringing)} of {len(rows)} runs (a sustained ripple "
+               "of the angle that the reference does not ask for, as pamsim run reports it): "
+               + "; ".join(f"{r['controller']} on {r['reference']} / {r['disturbance']} "
+                           f"({r['ripple_hz']:.3g} Hz, +-{r['ripple_deg']:.2g} deg)"
+                           for r in ringing)])
+    print(f"wrote {len(files)} files to {out}/: compare.csv, compare.png, compare_traces.png, "
+          "winners/")
+    failed = [(run, row) for run, row in zip(runs, rows) if row["failed"]]
+    if failed:
+        print(f"pamsim: {len(failed)} of {len(rows)} runs failed; the results of the other "
+              f"{len(rows) - len(failed)} are written above and in {out}/compare.csv:",
+              file=sys.stderr)
+        for run, row in failed:
+            label = run_label(run.controller, run.reference, run.case)
+            text = row["failed"] if label in row["failed"] else f"{label}: {row['failed']}"
+            print(f"  - {text}", file=sys.stderr)
+        return EXIT_NUMERICAL
     return 0
 
 
@@ -151,7 +191,7 @@ def _cmd_floor(args) -> int:
     from tqdm import tqdm
 
     from pamsim.checking import refuse_other_kind
-    from pamsim.io import atomic_write_text
+    from pamsim.io import atomic_write_text, json_text
     from pamsim.plots import save_figure
     from pamsim.preflight import preflight
     from pamsim.scenarios import load_scenario
@@ -196,9 +236,9 @@ def _cmd_floor(args) -> int:
             "floor moves with them (the paper gives no valve size)")
     figure = plot_floor(floor, {f"{kind} (the scenario's controller)": windows}, note)
     out = Path(args.out)
-    atomic_write_text(out / "floor.json", json.dumps(
+    atomic_write_text(out / "floor.json", json_text(
         {"scenario": scenario.name, "controller": kind, "controller_rmse_deg": rmse,
-         **floor.to_dict()}, indent=2) + "\n")
+         **floor.to_dict()}))
     atomic_write_text(out / "floor_commands.csv", floor.to_csv_text())
     save_figure(figure, out / "floor.png")
     print(f"-> {out}/floor.json, floor_commands.csv, floor.png")
@@ -216,6 +256,13 @@ def _bar_list(text: str) -> list[float]:
         raise argparse.ArgumentTypeError(f"pressures must be positive numbers of bar, got "
                                          f"{text!r}")
     return values
+
+
+def _note_removed(paths, out: str) -> None:
+    if paths:
+        print(f"pamsim: removed {len(paths)} incomplete temporary file(s) that an interrupted "
+              f"run left in {out}: {', '.join(p.name for p in paths[:5])}"
+              + (", ..." if len(paths) > 5 else ""), file=sys.stderr)
 
 
 def check_out_folder(out: str) -> None:
@@ -264,15 +311,17 @@ def build_parser() -> argparse.ArgumentParser:
     paper.add_argument("--out", default="results", help="output folder (default: results)")
     paper.set_defaults(func=_cmd_paper)
 
-    check = sub.add_parser("check", help="validate a scenario, rig scenario or sweep file "
-                                         "without running it")
-    check.add_argument("scenario", metavar="FILE", help="knee scenario, rig scenario or sweep "
-                                                        "(TOML)")
+    check = sub.add_parser("check", help="validate a scenario, rig scenario, sweep or "
+                                         "comparison file without running it")
+    check.add_argument("scenario", metavar="FILE", help="knee scenario, rig scenario, sweep or "
+                                                        "comparison file (TOML)")
     check.set_defaults(func=_cmd_check)
 
     defaults = sub.add_parser("defaults", help="print a scenario with every default written out")
-    defaults.add_argument("--reference", choices=("square", "triangle", "sine", "gait"),
-                          default="sine")
+    defaults.add_argument("--reference", choices=("square", "triangle", "sine", "gait", "table"),
+                          default="sine",
+                          help="the reference of the scenario (default: sine); a table "
+                               "reference leaves its file for you to name")
     defaults.set_defaults(func=_cmd_defaults)
 
     bench = sub.add_parser("bench", help="time the compiled engine against solve_ivp, and a batch")
@@ -293,6 +342,9 @@ def build_parser() -> argparse.ArgumentParser:
     tune.add_argument("--iterations", type=int, default=6, help="cross-entropy iterations (6)")
     tune.add_argument("--population", type=int, default=48, help="candidates per iteration (48)")
     tune.add_argument("--seed", type=int, default=0)
+    tune.add_argument("--span", type=float, default=10.0,
+                      help="search each gain between its start value / SPAN and x SPAN, "
+                           "within its field's allowed range; 1.1 to 1000 (default 10)")
     tune.add_argument("--out", help="folder for tune.json, tuned.toml and tune.png")
     tune.set_defaults(func=_cmd_tune)
     from pamsim.identify.cli import add_fit_static_parser
@@ -310,8 +362,8 @@ def build_parser() -> argparse.ArgumentParser:
     compare = sub.add_parser("compare", help="run every controller of a comparison file on "
                              "every reference and disturbance case")
     compare.add_argument("compare", help="comparison file (TOML): controllers, references, cases")
-    compare.add_argument("--out", required=True, help="folder for compare.csv, compare.png and "
-                         "winners/")
+    compare.add_argument("--out", required=True, help="folder for compare.csv, compare.png, "
+                         "compare_traces.png and winners/")
     compare.add_argument("--quiet", action="store_true", help="no progress bar")
     compare.set_defaults(func=_cmd_compare)
     floor = sub.add_parser("floor", help="the lowest square-reference RMSE a plant allows: the "
@@ -339,6 +391,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     from pamsim.compile_notice import compile_notice
+    from pamsim.io import remove_partial_files
     from pamsim.scenarios import ConfigError
     from pamsim.simulation import SimulationError
 
@@ -346,6 +399,7 @@ def main(argv: list[str] | None = None) -> int:
         out = getattr(args, "out", None)
         if out is not None:
             check_out_folder(out)
+            _note_removed(remove_partial_files(out), out)
         with compile_notice():
             return args.func(args)
     except ConfigError as error:

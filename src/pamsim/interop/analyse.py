@@ -10,6 +10,13 @@ for two linear models of the friction:
   (the knee holding still, joint rate well below ``w l0 / Rp``);
 - ``motion``: it does not (the Coulomb force saturated at ``Cc``, as while tracking).
 
+Whether the loop *oscillates* is measured on a run (:func:`pamsim.diagnostics.oscillation`,
+the definition ``run`` and ``compare`` use too): ``analyse_loop(..., measure=True)``, as
+``pamsim analyse`` calls it, runs the scenario and reports that verdict beside the linear
+one, with a sentence on how they relate (:func:`verdict_text`): a loop linearised as
+unstable in motion whose nonlinear run settles into a small limit cycle is reported as
+exactly that.
+
 For each: the open-loop poles (valve closed) and the mechanical mode, the closed-loop
 poles as continuous-time equivalents ``s = ln(z) / Ts`` with frequency and damping
 ratio, the least damped one, the gain and phase margins of the loop broken at the valve
@@ -252,9 +259,15 @@ def _model(scenario, point, key, coulomb, valve_side) -> LoopModel:
     return LoopModel(key, plant, full, loop, closed, report)
 
 
-def analyse_loop(scenario, angle: float | None = None, *, valve_side: str = "mean"
-                 ) -> LoopAnalysis:
+def analyse_loop(scenario, angle: float | None = None, *, valve_side: str = "mean",
+                 measure: bool = False) -> LoopAnalysis:
     """Poles, margins and bandwidth of a scenario's PID loop about a rest state.
+
+    With ``measure``, the scenario is also run (as ``pamsim run`` runs it) and the
+    document gets a ``"measured"`` entry: the verdict of
+    :func:`pamsim.diagnostics.oscillation` on that run, the one definition of
+    oscillation ``run`` and ``compare`` report too, and a sentence on how it relates
+    to the linear verdict (:func:`verdict_text`).
 
     Parameters
     ----------
@@ -265,6 +278,8 @@ def analyse_loop(scenario, angle: float | None = None, *, valve_side: str = "mea
     valve_side : {"mean", "positive", "negative"}
         Slope of the valve at its closed centre (see :mod:`pamsim.studies.analysis`), for a step
         of the loop command (:func:`loop_sides` for a pair of 3/3 valves).
+    measure : bool
+        Also run the scenario and report the measured oscillation verdict.
 
     Returns
     -------
@@ -323,7 +338,65 @@ def analyse_loop(scenario, angle: float | None = None, *, valve_side: str = "mea
                        "it); bandwidth: -3 dB of theta / theta_ref; frequencies in Hz",
         "models": {key: model.report for key, model in models.items()},
     }
+    if measure:
+        document["measured"] = measured_oscillation(scenario)
+        document["measured"]["verdict"] = verdict_text(document)
     return LoopAnalysis(document, models, models["rest"].loop.dt)
+
+
+def measured_oscillation(scenario) -> dict:
+    """Run ``scenario`` and return the measured oscillation verdict as a JSON entry.
+
+    The run and the verdict are those of ``pamsim run`` (the scenario's reference over
+    its duration; :func:`pamsim.diagnostics.loop_health`), so the two commands give
+    the same verdict on the same scenario.
+    """
+    from pamsim.diagnostics import loop_health
+
+    health = loop_health(scenario.run(), scenario.controller)
+    return {**health.oscillation.as_dict(), "saturation_share": health.saturation_share,
+            "description": health.oscillation.describe(),
+            "run": f"the scenario's {scenario.reference.kind} reference over "
+                   f"{scenario.simulation.duration_s:g} s, as pamsim run runs it"}
+
+
+def verdict_text(document: dict) -> str:
+    """How the linear verdict (the two friction models) and the measured one relate.
+
+    The linear models say whether small deviations about the rest state grow; the
+    measurement (:func:`pamsim.diagnostics.oscillation`) whether the nonlinear loop,
+    run on the scenario's reference, keeps a ripple. Where the linearised loop is
+    unstable and the run settles into a limit cycle, both say the loop oscillates;
+    the sentence says which case holds.
+    """
+    models = document["models"]
+    measured = document["measured"]
+    unstable = [key for key, report in models.items() if not report["stable"]]
+    where = {("motion",): "in motion", ("rest",): "at rest",
+             ("rest", "motion"): "at rest and in motion"}.get(tuple(unstable), "")
+    worst = models["motion" if "motion" in unstable or not unstable else unstable[0]]
+    mode = worst["least_damped_mode"]
+    linear = ("no moving pole" if mode.get("frequency_hz") is None else
+              f"{mode['frequency_hz']:.3g} Hz, damping ratio {mode['damping_ratio']:.2g}")
+    if not measured.get("judged", True):
+        return f"the run was too short to measure: {measured['description']}"
+    if unstable and measured["oscillating"]:
+        return (f"linearised {where}, the loop is unstable ({linear}); the nonlinear loop does "
+                f"not diverge: the scenario's run settles into a limit cycle, "
+                f"{measured['description']}. Both verdicts: the loop oscillates (lower kp or "
+                "raise kd)")
+    if unstable:
+        return (f"linearised {where}, the loop is unstable ({linear}), but the scenario's run "
+                f"does not oscillate ({measured['description']}): the knee rests long enough "
+                "for the stable rest model to apply, or the nonlinear loop damps the small "
+                "ripple")
+    if measured["oscillating"]:
+        return (f"linearised, the loop is stable in both models (least damped in motion: "
+                f"{linear}), but the scenario's run oscillates: {measured['description']} (a "
+                "lightly damped mode that the reference keeps exciting, or a limit cycle "
+                "through the valve's saturation, which the linear models do not see)")
+    return (f"linearised, the loop is stable in both models, and the scenario's run does not "
+            f"oscillate ({measured['description']})")
 
 
 def summary_lines(analysis: LoopAnalysis) -> list[str]:
@@ -350,7 +423,9 @@ def summary_lines(analysis: LoopAnalysis) -> list[str]:
                      f"bandwidth {bw}")
     motion = analysis.models["motion"].report
     mode = motion["least_damped_mode"]
-    if not motion["stable"] and mode.get("frequency_hz") is not None:
+    if "measured" in doc:
+        lines.append(f"  measured on a run: {doc['measured']['verdict']}")
+    elif not motion["stable"] and mode.get("frequency_hz") is not None:
         lines.append(f"  in motion the linear loop is unstable at {mode['frequency_hz']:.3g} Hz: "
                      "expect a ripple near that frequency in the valve command while tracking "
                      "(lower kp or raise kd)")

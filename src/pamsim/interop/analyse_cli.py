@@ -1,8 +1,10 @@
 """The ``pamsim analyse`` subcommand: a thin layer over :mod:`pamsim.interop.analyse`.
 
 ``pamsim analyse SCENARIO.toml --out DIR [--angle-deg A] [--valve-side mean|positive|negative]``
-writes ``DIR/analysis.json`` (open- and closed-loop poles, margins, bandwidth), ``DIR/bode.png``
-and ``DIR/poles.png``, and prints one line per friction model. It checks ``--out`` before any
+writes ``DIR/analysis.json`` (open- and closed-loop poles, margins, bandwidth, and the
+oscillation verdict measured on a run of the scenario, as ``pamsim run`` gives it),
+``DIR/bode.png`` and ``DIR/poles.png``, and prints one line per friction model and one on
+how the linear and the measured verdicts relate. It checks ``--out`` before any
 computation and writes nothing until everything is computed and drawn; each file is written
 under a temporary name and moved into place.
 
@@ -11,7 +13,6 @@ runs): :func:`pamsim.cli.build_parser` calls :func:`add_analyse_parser` for ever
 """
 from __future__ import annotations
 
-import json
 import math
 import os
 from pathlib import Path
@@ -80,11 +81,13 @@ def run_analyse_command(args) -> int:
     except ImportError as error:
         raise ValueError(f"pamsim analyse needs python-control ({error}); install it with "
                          "pip install -e '.[control]'") from None
-    from pamsim.io import atomic_write, atomic_write_text
+    from pamsim.io import atomic_write, atomic_write_text, json_text
+    from pamsim.preflight import preflight
 
+    preflight(scenario, str(args.scenario))  # the run that measures the oscillation
     angle = None if args.angle_deg is None else math.radians(args.angle_deg)
-    analysis = analyse_loop(scenario, angle, valve_side=args.valve_side)
-    document = json.dumps(analysis.document, indent=2, allow_nan=False) + "\n"
+    analysis = analyse_loop(scenario, angle, valve_side=args.valve_side, measure=True)
+    document = json_text(analysis.document)
     bode, poles = png_bytes(bode_figure(analysis)), png_bytes(pole_figure(analysis))
     out.mkdir(parents=True, exist_ok=True)
     atomic_write_text(out / "analysis.json", document)
