@@ -18,6 +18,11 @@ $(STAMP): pyproject.toml
 
 run: $(STAMP)
 	$(BIN)/pamsim paper --out $(OUT)
+	@echo
+	@echo "Done: the paper's figures, Table II and report are in $(OUT)/."
+	@echo "The pamsim command is in $(BIN), which is not on your PATH. To use it, run"
+	@echo "    . $(BIN)/activate"
+	@echo "in each new shell (or call $(BIN)/pamsim), then e.g. pamsim run examples/knee_sine.toml --out run/"
 
 test: $(STAMP)
 	$(BIN)/ruff check .

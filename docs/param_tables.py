@@ -23,6 +23,8 @@ def _entry(text: str, literal: bool = False) -> nodes.entry:
 
 
 def _default(info) -> str:
+    if info.is_required():
+        return "(required)"
     default = info.default
     if isinstance(default, BaseModel):
         return "(table)"
@@ -43,6 +45,10 @@ def _allowed(model, name: str, info) -> str:
         return "one of: " + ", ".join(str(a) for a in typing.get_args(info.annotation))
     if info.annotation is bool:
         return "true or false"
+    if str in (info.annotation, *typing.get_args(info.annotation)):
+        longest = next((item.max_length for item in info.metadata
+                        if getattr(item, "max_length", None) is not None), None)
+        return "text" + ("" if longest is None else f", up to {longest} characters")
     return field_range(model, name)
 
 

@@ -37,6 +37,18 @@ def test_docs_build_without_warnings(tmp_path):
     for text in ("max_area_mm2", "mm^2", "[0.01, 2000.0] mm^2", "paper Table I",
                  "adaptation_band", "switching_gain", "supply_pressure_bar_abs"):
         assert text in parameters, text
+    # every reference kind's fields, the table's file marked as required
+    for text in ("period_s", "low_deg", "high_deg", "stride_s", "column", "interpolation",
+                 "repeat", "one of: hold, linear", "(required)", "[0.001, 10000.0] s",
+                 "(0.05, 100.0] s", "step_table.csv"):
+        assert text in parameters, text
+
+    # the pages the README links to, built from docs/*.md
+    for page in ("usage", "cli", "model", "controllers", "fitting", "dynamic_fitting",
+                 "analysis", "studies", "engine", "app", "interop", "testing"):
+        assert (out / f"{page}.html").is_file(), page
+    assert "with_values" in (out / "usage.html").read_text(encoding="utf-8")
+    assert "held out" in (out / "controllers.html").read_text(encoding="utf-8")
 
     gallery = (out / "auto_gallery" / "index.html").read_text(encoding="utf-8")
     assert "plot_sine_tracking.html" in gallery and "plot_static_force.html" in gallery

@@ -1,55 +1,102 @@
-"""Every command and snippet of README.md runs as written.
+"""Every command and snippet of README.md and of the documentation pages runs as written,
+and writes what the pages say it writes.
 
-The fenced ``sh`` blocks are split into commands (``#`` starts a comment) and run in
-README order, in one scratch folder that holds the repository's ``examples/`` and
+The fenced ``sh`` blocks of :data:`PAGES` are split into commands (``#`` starts a comment)
+and run in page order, in one scratch folder that holds the repository's ``examples/`` and
 ``src/`` (links), so that relative paths and outputs that later commands read
-(``fit-rig/fitted.toml`` ...) behave as in a clone. ``pamsim`` commands run in this
-process through :func:`pamsim.cli.main` (the compiled kernels are reused); each must
-exit with 0 and fill its ``--out`` folder. The ``python`` blocks are executed there too,
-and the ``toml`` blocks must be valid scenarios.
+(``fit-knee/fitted.toml`` ...) behave as in a clone. ``pamsim`` commands run in this
+process through :func:`pamsim.cli.main` (the compiled kernels are reused); each must exit
+with 0, print something, and write the files its page names: each is read back (JSON
+strictly, CSV with its rows, PNG by its signature, scenarios through ``pamsim check``).
+Where a page states a figure that a command's output holds (Table II, the comparison
+tables, the force-law fits, the loop analysis, the floor), the figure is compared with the
+output at the precision the page prints. ``python`` commands run as scripts there; the
+``python`` blocks are executed there too, and the ``toml`` blocks must be valid scenarios.
 
-Two commands are not run here, for a reason each: ``make test`` is this test suite, and
-``make run`` is checked to be ``pamsim paper --out results`` (``make -n``), which the
-README also lists and which runs here. The slowest commands (the paper, the benchmark,
-the Monte Carlo sweep) run in a test of their own, marked ``slow``
-(``pytest -m "not slow"`` leaves it out; ``make test`` runs it).
+Some lines are not run here, for a reason each: ``make test`` is this test suite, ``make
+run`` is checked to be ``pamsim paper --out results`` (``make -n``), which a page also
+lists and which runs here, and ``. .venv/bin/activate`` is what makes ``pamsim`` a command
+in a shell (this test calls it in process). The slowest commands (the paper, the
+benchmark, the Monte Carlo sweep, the comparison on the paper's references, the
+walkthrough's fit and its replay) run in a test of their own, marked ``slow``
+(``pytest -m "not slow"`` leaves it out; ``make test`` runs it). The Gymnasium and FMI page
+is run by ``tests/test_readme_interop.py``.
 """
 from __future__ import annotations
 
 import contextlib
+import csv
+import importlib
 import io
+import json
+import math
 import os
 import re
 import shlex
 import shutil
 import subprocess
+import sys
+import tomllib
+import zipfile
 from pathlib import Path
 
 import pytest
 
+from pamsim.checking import check_file
 from pamsim.cli import main
 from pamsim.scenarios import parse_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
-README = (ROOT / "README.md").read_text(encoding="utf-8")
+#: The pages whose commands and snippets run here, in this order.
+PAGES = ("README.md", "docs/cli.md", "docs/usage.md", "docs/model.md", "docs/controllers.md",
+         "docs/fitting.md", "docs/dynamic_fitting.md", "docs/analysis.md", "docs/studies.md",
+         "docs/engine.md", "docs/app.md", "docs/testing.md")
+#: The page that tests/test_readme_interop.py runs (it needs the gym and fmi extras).
+INTEROP_PAGES = ("docs/interop.md",)
 FENCE = re.compile(r"^```(\w*)[ \t]*\n(.*?)^```", re.S | re.M)
 #: Commands that take long: run by the slow test.
 SLOW = ("pamsim paper", "pamsim bench", "pamsim sweep examples/sweeps/sweep_uncertainty.toml",
-        "pamsim compare examples/compare/paper.toml")
+        "pamsim compare examples/compare/paper.toml",
+        "pamsim fit-dynamic examples/data/rig_dmsp10_vppm_synthetic.csv",
+        "pamsim replay fit/fitted.toml")
 #: Commands that serve until stopped: started, asked for their page, and stopped.
 SERVERS = ("pamsim app",)
 NOT_RUN = {"make test": "the test suite itself",
-           "make run": "checked with make -n to be `pamsim paper --out results`, run below"}
+           "make run": "checked with make -n to be `pamsim paper --out results`, run below",
+           ". .venv/bin/activate": "puts pamsim on PATH in a shell; here pamsim runs in process"}
+#: What each subcommand writes into its --out folder (a page names these files).
+OUTPUTS = {
+    "run": ("timeseries.csv", "metrics.json", "figure.png"),
+    "paper": ("fig5_static_force.png", "validation_rig.png", "fig6_tracking.png",
+              "fig7_gait.png", "table2.csv", "report.md", "params.toml"),
+    "compare": ("compare.csv", "compare.png", "compare_traces.png", "winners"),
+    "floor": ("floor.json", "floor_commands.csv", "floor.png"),
+    "fit-static": ("fit.json", "fit_static.png", "muscle.toml"),
+    "fit-dynamic": ("fit_dynamic.json", "fit_dynamic.png", "fitted.toml"),
+    "rig": ("timeseries.csv", "metrics.json", "figure.png"),
+    "replay": ("replay.json", "replay.csv", "replay.png"),
+    "analyse": ("analysis.json", "bode.png", "poles.png"),
+    "tune": ("tune.json", "tuned.toml", "tune.png"),
+    "sweep": ("sweep.json", "results.csv", "summary.json", "nrmse.png"),
+}
+#: Files that are scenarios: ``pamsim check`` must accept them as they are written.
+SCENARIO_FILES = ("params.toml", "fitted.toml", "tuned.toml")
 
 
-def blocks(language: str) -> list[str]:
-    return [body for lang, body in FENCE.findall(README) if lang == language]
+def page_text(page: str) -> str:
+    return (ROOT / page).read_text(encoding="utf-8")
 
 
-def commands() -> list[list[str]]:
-    """Every command of the ``sh`` blocks, as argv lists, in README order."""
+def blocks(language: str, pages=PAGES) -> list[tuple[str, str]]:
+    """``(page, body)`` of every fenced block of ``language``, in page order."""
+    return [(page, body) for page in pages for lang, body in FENCE.findall(page_text(page))
+            if lang == language]
+
+
+def commands(pages=PAGES) -> list[list[str]]:
+    """Every command of the ``sh`` blocks, as argv lists, in page order."""
     out = []
-    for body in blocks("sh"):
+    for _, body in blocks("sh", pages):
         for line in body.splitlines():
             argv = shlex.split(line, comments=True)
             if argv:
@@ -57,8 +104,20 @@ def commands() -> list[list[str]]:
     return out
 
 
+def text_of(argv: list[str]) -> str:
+    return " ".join(argv)
+
+
 def is_slow(argv: list[str]) -> bool:
-    return any(" ".join(argv).startswith(prefix) for prefix in SLOW)
+    return any(text_of(argv).startswith(prefix) for prefix in SLOW)
+
+
+def is_server(argv: list[str]) -> bool:
+    return any(text_of(argv).startswith(prefix) for prefix in SERVERS)
+
+
+def not_run(argv: list[str]) -> bool:
+    return any(text_of(argv).startswith(prefix) for prefix in NOT_RUN)
 
 
 @pytest.fixture(scope="module")
@@ -70,14 +129,249 @@ def workdir(tmp_path_factory):
     return work
 
 
-def is_server(argv: list[str]) -> bool:
-    return any(" ".join(argv).startswith(prefix) for prefix in SERVERS)
+# --------------------------------------------------------------------------- the tables the pages state
+
+
+def md_table(text: str, header: str) -> list[list[str]]:
+    """The body rows (cells, stripped) of the Markdown table whose header row starts with
+    ``header``; a page that has none gives []."""
+    lines = text.splitlines()
+    for i, line in enumerate(lines):
+        if line.startswith(header):
+            rows = []
+            for row in lines[i + 2:]:
+                if not row.startswith("|"):
+                    break
+                rows.append([cell.strip() for cell in row.strip().strip("|").split("|")])
+            return rows
+    return []
+
+
+def stated_tables(header: str) -> list[tuple[str, list[str], list[list[str]]]]:
+    """``(page, header cells, rows)`` of every table of the pages with that header."""
+    out = []
+    for page in PAGES:
+        text = page_text(page)
+        rows = md_table(text, header)
+        if rows:
+            head = next(line for line in text.splitlines() if line.startswith(header))
+            out.append((page, [c.strip().strip("`") for c in head.strip().strip("|").split("|")],
+                        rows))
+    return out
+
+
+def number(cell: str) -> float:
+    return float(cell.replace("−", "-").replace("*", "").split()[0])
+
+
+def decimals(cell: str) -> int:
+    text = cell.replace("*", "").split()[0]
+    return len(text.split(".")[1]) if "." in text else 0
+
+
+def assert_stated(stated: str, value: float, where: str) -> None:
+    """``value`` rounds to the figure a page prints (half a unit of its last digit, and a
+    little more for a figure that lands on a rounding boundary)."""
+    tolerance = 0.5 * 10.0 ** -decimals(stated) + 1e-9 + 1e-6 * abs(value)
+    assert abs(number(stated) - value) <= tolerance * 1.2, f"{where}: page says {stated}, " \
+                                                            f"the command wrote {value}"
+
+
+def read_csv(path: Path) -> list[dict]:
+    lines = [line for line in path.read_text(encoding="utf-8").splitlines()
+             if not line.startswith("#")]
+    return list(csv.DictReader(lines))
+
+
+#: Table II of the README, its trajectories by the first word of each row.
+def check_table2(out: Path) -> None:
+    measured = {row["trajectory"]: row for row in read_csv(out / "table2.csv")}
+    [(_, _, rows)] = stated_tables("| trajectory | RMSE [deg]")
+    assert [row[0].split()[0] for row in rows] == ["square", "triangle", "sine", "gait"]
+    for row in rows:
+        got = measured[row[0].split()[0]]
+        for cell, column in zip(row[1:4], ("rmse_deg", "mae_deg", "nrmse_pct")):
+            assert_stated(cell, float(got[column]), f"README Table II, {row[0]} {column}")
+    report = (out / "report.md").read_text(encoding="utf-8")
+    [(_, _, changes)] = stated_tables("| change | gait NRMSE")
+    for change, stated in changes:
+        label = "none" if change.startswith("none") else change.split(" (")[0]
+        line = next(line for line in report.splitlines() if line.startswith(f"| {label}"))
+        value = re.findall(r"\d+\.\d+", line.split("|")[-2])[-1]
+        assert_stated(stated, float(value), f"README, gait NRMSE with {change}")
+
+
+#: The comparison tables' rows: (comparison file, reference label, case label).
+COMPARE_ROWS = {
+    "square (±30°, 0.5 Hz)": ("paper", "square", "none"),
+    "triangle (0..30°, 0.5 Hz)": ("paper", "triangle", "none"),
+    "sine (±30°, 0.5 Hz)": ("paper", "sine", "none"),
+    "gait (1.1 s stride)": ("paper", "gait", "none"),
+    "sine (±20°, 1 Hz)": ("paper", "sine-1Hz", "none"),
+    "gait (0.9 s stride)": ("paper", "gait-fast", "none"),
+    "gait (1.4 s stride)": ("paper", "gait-slow", "none"),
+    "gait, robustness case": ("robust", "gait", "robust"),
+}
+
+
+def check_compare(out: Path, source: str) -> None:
+    rows = read_csv(out / "compare.csv")
+    assert rows and not any(row["failed"] for row in rows), rows
+    measured = {(r["controller"], r["reference"], r["disturbance"]): float(r["nrmse_pct"])
+                for r in rows}
+    tables = stated_tables("| NRMSE % | tuned on it")
+    assert {page for page, _, _ in tables} == {"README.md", "docs/controllers.md"}
+    for page, head, table in tables:
+        assert {row[0] for row in table} == set(COMPARE_ROWS), page
+        held_out = [row[0] for row in table if "held out" in row[1]]
+        assert held_out == [label for label in COMPARE_ROWS if label not in
+                            ("square (±30°, 0.5 Hz)", "triangle (0..30°, 0.5 Hz)",
+                             "sine (±30°, 0.5 Hz)", "gait (1.1 s stride)")], page
+        for row in table:
+            file, reference, case = COMPARE_ROWS[row[0]]
+            if file != source:
+                continue
+            for controller, cell in zip(head[2:], row[2:]):
+                assert_stated(cell, measured[(controller, reference, case)],
+                              f"{page}: {row[0]}, {controller}")
+    if source == "paper":  # the square's overshoot and air of docs/controllers.md
+        square = {r["controller"]: r for r in rows if r["reference"] == "square"}
+        assert float(square["sliding-mode"]["overshoot_deg"]) == pytest.approx(0.4, abs=0.05)
+        assert float(square["pid"]["overshoot_deg"]) == pytest.approx(2.6, abs=0.05)
+        assert float(square["adaptive"]["overshoot_deg"]) == pytest.approx(0.51, abs=0.005)
+        assert float(square["adaptive"]["rmse_deg"]) == pytest.approx(12.11, abs=0.005)
+        share = float(square["sliding-mode"]["air_use_NL"]) / float(square["pid"]["air_use_NL"])
+        assert 0.2 < share < 0.3  # "a quarter of the air"
+
+
+def check_fit_static_table(out: Path) -> None:
+    fitted = json.loads((out / "fit.json").read_text())
+    nrmse = {fit["model"]: fit["nrmse_pct"] for fit in fitted["results"]}
+    [(_, _, rows)] = stated_tables("| law | free parameters | NRMSE")
+    for row in rows:
+        law = re.match(r"`([\w-]+)`", row[0]).group(1)
+        assert_stated(row[2], nrmse[law], f"docs/fitting.md, {law}")
+    assert min(nrmse, key=nrmse.get) == "tondu-lopez-pressure-k"
+
+
+def check_fit_static_dmsp10(out: Path) -> None:
+    """docs/dynamic_fitting.md: it ranks tondu-lopez-pressure-k first (2.6 %, against 6.3 %
+    for the paper's Tondu-Lopez)."""
+    nrmse = {fit["model"]: fit["nrmse_pct"] for fit in json.loads((out / "fit.json")
+                                                                    .read_text())["results"]}
+    assert min(nrmse, key=nrmse.get) == "tondu-lopez-pressure-k"
+    assert_stated("2.6", nrmse["tondu-lopez-pressure-k"], "dynamic_fitting.md")
+    assert_stated("6.3", nrmse["tondu-lopez"], "dynamic_fitting.md")
+
+
+def check_floor(out: Path) -> None:
+    floor = json.loads((out / "floor.json").read_text())
+    assert_stated("11.78", floor["rmse_floor_deg"], "the square's floor")
+    assert_stated("12.13", floor["controller_rmse_deg"], "the PID on the square")
+
+
+def check_analysis(out: Path) -> None:
+    models = json.loads((out / "analysis.json").read_text())["models"]
+    [(_, _, rows)] = stated_tables("| model | least damped closed-loop mode")
+    for row in rows:
+        report = models[row[0]]
+        mode = report["least_damped_mode"]
+        hz, zeta = re.match(r"([\d.]+) Hz, damping ratio ([−\-\d.]+)", row[1]).groups()
+        assert_stated(hz, mode["frequency_hz"], f"analysis, {row[0]} frequency")
+        assert_stated(zeta, mode["damping_ratio"], f"analysis, {row[0]} damping")
+        assert report["stable"] == ("unstable" not in row[1])
+
+
+def check_run_metrics(out: Path) -> None:
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert 0.0 < metrics["nrmse_pct"] < 100.0 and 0.0 < metrics["rmse_deg"] < 90.0
+    assert metrics["mae_deg"] >= metrics["rmse_deg"]
+
+
+#: Figures checked after a command: by its whole line, or by a prefix ending in ``*``.
+FIGURES = {
+    "pamsim paper --out results/": check_table2,
+    "pamsim compare examples/compare/paper.toml --out compare-paper/":
+        lambda out: check_compare(out, "paper"),
+    "pamsim compare examples/compare/robust.toml --out compare-robust/":
+        lambda out: check_compare(out, "robust"),
+    "pamsim fit-static src/pamsim/data/festo_dmsp_20_300_force_map.csv --radius-mm 10 --out "
+    "fit-static/": check_fit_static_table,
+    "pamsim fit-static src/pamsim/data/festo_dmsp_10_250_force_map.csv*": check_fit_static_dmsp10,
+    "pamsim floor --pressures 0.5 --out floor/": check_floor,
+    "pamsim analyse examples/knee_sine.toml --out analysis/": check_analysis,
+    "pamsim run *": check_run_metrics,
+}
+
+
+def figures_for(argv: list[str]):
+    line = text_of(argv)
+    if line in FIGURES:
+        return FIGURES[line]
+    return next((check for prefix, check in FIGURES.items()
+                 if prefix.endswith("*") and line.startswith(prefix[:-1])), None)
+
+
+# --------------------------------------------------------------------------- the files a command writes
+
+
+def _strict_constant(name):
+    raise ValueError(f"non-standard JSON constant {name}")
+
+
+def check_written(path: Path) -> None:
+    """One output file, read back as what its name says it is."""
+    assert path.exists(), f"not written: {path}"
+    if path.is_dir():
+        files = sorted(path.iterdir())
+        assert files, f"empty folder {path}"
+        for file in files:
+            check_written(file)
+            if path.name == "winners":
+                check_file(file)  # a winner's scenario runs as written
+        return
+    data = path.read_bytes()
+    assert data, f"empty file {path}"
+    if path.suffix == ".json":
+        json.loads(data.decode("utf-8"), parse_constant=_strict_constant)
+    elif path.suffix == ".csv":
+        rows = [row for row in csv.reader(io.StringIO(data.decode("utf-8")))
+                if row and not row[0].startswith("#")]
+        assert len(rows) >= 2, f"{path}: no data rows"
+        assert len({len(row) for row in rows}) == 1, f"{path}: rows of different lengths"
+    elif path.suffix == ".png":
+        assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 1000, f"{path}: not a PNG"
+    elif path.suffix == ".toml":
+        tomllib.loads(data.decode("utf-8"))
+        if path.name in SCENARIO_FILES:
+            check_file(path)
+        if path.name == "muscle.toml":  # pasted into a scenario, it drives the knee
+            assert parse_scenario(data.decode("utf-8")).plant.muscle.static_law
+    elif path.suffix == ".fmu":
+        with zipfile.ZipFile(path) as fmu:
+            assert "modelDescription.xml" in fmu.namelist()
+
+
+def check_outputs(argv: list[str], workdir: Path) -> None:
+    """The files the command's page says it writes, each read back, and the page's figures."""
+    if "--out" not in argv:
+        return
+    target = workdir / argv[argv.index("--out") + 1]
+    if target.suffix:  # a file (knee.fmu)
+        check_written(target)
+        return
+    assert target.is_dir(), f"{argv} wrote no folder {target}"
+    for name in OUTPUTS.get(argv[1], ()):
+        check_written(target / name)
+    assert any(target.iterdir()), f"{argv} wrote nothing in {target}"
+    check = figures_for(argv)
+    if check is not None:
+        check(target)
 
 
 def run_server(argv: list[str], workdir: Path) -> None:
-    """Start a serving README command on a free port, fetch its page, stop it."""
+    """Start a serving command on a free port, fetch its page, stop it."""
     import select
-    import sys
     import time
     import urllib.request
 
@@ -107,9 +401,15 @@ def run_server(argv: list[str], workdir: Path) -> None:
         process.wait(timeout=30)
 
 
-def run_command(argv: list[str], workdir: Path) -> None:
-    """Run one README command in ``workdir``: exit 0, its --out folder filled."""
-    assert argv[0] == "pamsim", f"a README command this test does not know how to run: {argv}"
+def run_command(argv: list[str], workdir: Path) -> str:
+    """Run one page command in ``workdir``: exit 0, output printed, its files written."""
+    if argv[0] == "python":
+        done = subprocess.run([sys.executable, *argv[1:]], cwd=workdir, capture_output=True,
+                              text=True, timeout=600)
+        assert done.returncode == 0, (argv, done.stderr)
+        assert done.stdout.strip(), f"{argv} printed nothing"
+        return done.stdout
+    assert argv[0] == "pamsim", f"a command this test does not know how to run: {argv}"
     out, err = io.StringIO(), io.StringIO()
     previous = os.getcwd()
     os.chdir(workdir)
@@ -120,73 +420,137 @@ def run_command(argv: list[str], workdir: Path) -> None:
         os.chdir(previous)
     assert code == 0, (argv, err.getvalue())
     assert out.getvalue().strip(), f"{argv} printed nothing"
-    if "--out" in argv:
-        target = workdir / argv[argv.index("--out") + 1]
-        if target.suffix:  # a file (knee.fmu)
-            assert target.is_file() and target.stat().st_size > 0, f"{argv} wrote no {target}"
+    check_outputs(argv, workdir)
+    check_printed(argv, out.getvalue())
+    return out.getvalue()
+
+
+def check_printed(argv: list[str], printed: str) -> None:
+    """What a command that writes no file promises on the terminal."""
+    if argv[1] == "check":
+        assert "valid" in printed and f"pamsim run {argv[2]} --out DIR" in printed, printed
+    elif argv[1] == "defaults":
+        kind = argv[argv.index("--reference") + 1] if "--reference" in argv else "sine"
+        if kind == "table":  # the file is yours to name: refused until it is
+            assert "# file = " in printed
+            with pytest.raises(ValueError, match="reference.file: required"):
+                parse_scenario(printed)
+            filled = printed.replace('# file = "angles.csv"',
+                                     f'file = "{ROOT / "examples" / "step_table.csv"}"')
+            assert parse_scenario(filled).reference.kind == "table"
         else:
-            assert target.is_dir() and any(target.iterdir()), f"{argv} wrote nothing in {target}"
+            assert parse_scenario(printed).reference.kind == kind
 
 
-def test_the_readme_has_commands_and_every_one_is_handled():
+# --------------------------------------------------------------------------- the tests
+
+
+def test_the_pages_have_commands_and_every_one_is_handled():
     found = commands()
-    assert len(found) >= 15
-    names = {" ".join(a[:2]) for a in found if a[0] == "make"}
-    assert names == set(NOT_RUN)
-    assert all(a[0] in ("pamsim", "make", "pip", "python") for a in found), found
-    section = README.split("## Reinforcement learning and co-simulation", 1)[-1].split("\n## ", 1)[0]
-    for argv in found:  # python scripts: in the section that tests/test_readme_interop.py runs
-        if argv[0] == "python":
-            assert " ".join(argv) in section, f"{argv} is run by no test"
-    # pip lines install an extra that pyproject.toml declares (make test installs them all)
-    import tomllib
-
+    assert len(found) >= 25
+    heads = {text_of(a[:2]) for a in found if a[0] in ("make", ".")}
+    assert heads == {"make test", "make run", ". .venv/bin/activate"}
+    assert all(a[0] in ("pamsim", "make", "pip", "python", ".") for a in found), found
     extras = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"][
         "optional-dependencies"]
-    for argv in found:
+    for argv in found + commands(INTEROP_PAGES):  # pip lines install a declared extra
         if argv[0] == "pip":
             assert argv[1:3] == ["install", "-e"], argv
             match = re.fullmatch(r"\.\[([\w,-]+)\]", argv[3])
             assert match and all(e in extras for e in match.group(1).split(",")), argv
     assert any(is_slow(a) for a in found)
+    # the README is a front page: the two commands, with `make test` its test command
+    readme = commands(("README.md",))
+    assert ["make", "run"] in readme and ["make", "test"] in readme
 
 
-def test_make_run_is_the_paper_command():
+def test_every_docs_page_with_commands_is_run_by_a_test():
+    for page in sorted((ROOT / "docs").glob("*.md")):
+        name = f"docs/{page.name}"
+        fenced = {lang for lang, _ in FENCE.findall(page.read_text(encoding="utf-8"))}
+        if fenced & {"sh", "python", "toml"}:
+            assert name in PAGES + INTEROP_PAGES, f"{name}: its commands are run by no test"
+
+
+def test_the_pages_name_only_files_and_modules_that_exist():
+    """No page points at a file that is not in the repository, or a module that is not in
+    pamsim (outputs of the build, ``docs/_build``, aside)."""
+    path = re.compile(r"`((?:src|examples|docs|tests|benchmarks|scripts)/[^`\s]*)`"
+                      r"|\]\(((?:docs|src|examples)/[^)\s]+)\)")
+    dotted = re.compile(r"`(pamsim(?:\.[A-Za-z_]\w*)+)")
+    for page in PAGES + INTEROP_PAGES:
+        text = page_text(page)
+        for match in path.finditer(text):
+            name = (match.group(1) or match.group(2)).rstrip(".,;:")
+            if name.startswith("docs/_build"):
+                continue
+            assert (ROOT / name).exists(), f"{page} names {name}, which does not exist"
+        for match in dotted.finditer(text):
+            parts = match.group(1).split(".")
+            for i in range(len(parts), 0, -1):
+                try:
+                    obj = importlib.import_module(".".join(parts[:i]))
+                except ImportError:
+                    continue
+                for attribute in parts[i:]:
+                    assert hasattr(obj, attribute), f"{page} names {match.group(1)}"
+                    obj = getattr(obj, attribute)
+                break
+            else:
+                pytest.fail(f"{page} names {match.group(1)}, which does not import")
+
+
+def test_no_page_tells_the_software_history():
+    for page in PAGES + INTEROP_PAGES:
+        text = page_text(page).lower()
+        for phrase in ("previous engine", "earlier session", "today's engine",
+                       "src/pamsim/params.py"):
+            assert phrase not in text, f"{page}: {phrase!r}"
+
+
+def test_make_run_is_the_paper_command_and_says_how_to_reach_pamsim():
     if shutil.which("make") is None:
         pytest.skip("make is not installed")
     env = {k: v for k, v in os.environ.items() if k not in ("MAKEFLAGS", "MFLAGS", "MAKELEVEL")}
     dry = subprocess.run(["make", "--no-print-directory", "-n", "run"], cwd=ROOT, env=env,
                          capture_output=True, text=True, check=True).stdout.splitlines()
-    dry = [line for line in dry if "pamsim" in line]  # under `make test`: no directory lines
-    assert dry[-1].split()[1:] == ["paper", "--out", "results"], dry
-    assert dry[-1].split()[0].endswith("pamsim")
+    paper = [line for line in dry if line.split() and line.split()[0].endswith("/pamsim")]
+    assert paper[-1].split()[1:] == ["paper", "--out", "results"], dry
     assert ["pamsim", "paper", "--out", "results/"] in commands()
+    after = "\n".join(dry[dry.index(paper[-1]) + 1:])
+    assert ". .venv/bin/activate" in after, "make run does not say how to put pamsim on PATH"
+    # the README says it where pamsim is first used, before the first pamsim command
+    readme = commands(("README.md",))
+    first = next(i for i, argv in enumerate(readme) if argv[0] == "pamsim")
+    assert [".", ".venv/bin/activate"] in readme[:first]
 
 
 def test_readme_commands(workdir):
     for argv in commands():
+        if not_run(argv) or argv[0] == "pip":
+            continue
         if argv[0] == "pamsim" and is_server(argv):
             run_server(argv, workdir)
-        elif argv[0] == "pamsim" and not is_slow(argv):
+        elif not is_slow(argv):
             run_command(argv, workdir)
 
 
 @pytest.mark.slow
 def test_readme_slow_commands(workdir):
     for argv in commands():
-        if argv[0] == "pamsim" and is_slow(argv):
+        if is_slow(argv):
             run_command(argv, workdir)
 
 
 def test_readme_python_snippets(workdir):
     snippets = blocks("python")
-    assert snippets
+    assert len(snippets) >= 3
     previous = os.getcwd()
     os.chdir(workdir)
     try:
-        for code in snippets:
+        for page, code in snippets:
             with contextlib.redirect_stdout(io.StringIO()):
-                exec(compile(code, "README.md", "exec"), {"__name__": "readme"})
+                exec(compile(code, page, "exec"), {"__name__": "readme"})
     finally:
         os.chdir(previous)
 
@@ -194,5 +558,75 @@ def test_readme_python_snippets(workdir):
 def test_readme_scenario_snippets_are_valid():
     snippets = blocks("toml")
     assert snippets
-    for text in snippets:
-        parse_scenario(text, source="README.md")
+    for page, text in snippets:
+        parse_scenario(text, source=page)
+
+
+# --------------------------------------------------------------------------- figures stated in prose
+
+
+@pytest.fixture(scope="module")
+def sine():
+    from pamsim import load_scenario
+
+    return load_scenario(ROOT / "examples" / "knee_sine.toml")
+
+
+def test_kp_5_makes_the_motion_mode_stable_as_docs_model_says(sine):
+    """docs/model.md: kp = 5 /rad (kd unchanged) makes the pair stable (damping ratio 0.05);
+    the default kp = 7 /rad leaves it at -0.03 (11.4 Hz)."""
+    pytest.importorskip("control")
+    from pamsim.interop.analyse import analyse_loop
+
+    assert sine.controller.kd_s_per_rad == 0.085
+    modes = {}
+    for kp in (7.0, 5.0):
+        report = analyse_loop(sine.with_values({"controller.kp_per_rad": kp}),
+                              0.0).models["motion"].report
+        modes[kp] = (report["stable"], report["least_damped_mode"])
+    assert not modes[7.0][0] and modes[5.0][0]
+    assert_stated("-0.03", modes[7.0][1]["damping_ratio"], "damping at kp = 7")
+    assert_stated("11.4", modes[7.0][1]["frequency_hz"], "frequency at kp = 7")
+    assert_stated("0.05", modes[5.0][1]["damping_ratio"], "damping at kp = 5")
+
+
+def test_kp_5_keeps_every_table_ii_nrmse_under_the_papers():
+    """docs/model.md: with kp = 5 /rad every Table II NRMSE stays under the paper's (gait
+    8.8 %)."""
+    from pamsim.studies.paper import PAPER_TABLE_II, paper_scenarios
+
+    for name, scenario in paper_scenarios().items():
+        nrmse = scenario.with_values({"controller.kp_per_rad": 5.0}).run().metrics().nrmse_pct
+        assert nrmse < PAPER_TABLE_II[name][2], name
+        if name == "gait":
+            assert_stated("8.8", nrmse, "gait NRMSE at kp = 5")
+
+
+def test_the_gaits_held_samples_floor():
+    """docs/controllers.md: the staircase of the gait's 50 held samples is 1.04 deg RMSE
+    (1.85 % of its span) from the smooth periodic curve through them, over the 10 s run."""
+    import numpy as np
+    from scipy.interpolate import CubicSpline
+
+    from pamsim.references import GaitReference
+
+    gait = GaitReference()
+    samples, stride = np.radians(gait.samples_deg()), gait.stride_s
+    n = samples.size
+    smooth = CubicSpline((np.arange(n + 1) + 0.5) * stride / n, np.append(samples, samples[0]),
+                         bc_type="periodic")
+    t = np.arange(0.0, 10.0 + 5e-4, 1e-3)
+    held = gait.sample(t)
+    error = np.degrees(held - smooth(np.mod(t - 0.5 * stride / n, stride) + 0.5 * stride / n))
+    rmse = math.sqrt(float(np.mean(error**2)))
+    assert_stated("1.04", rmse, "the gait's floor")
+    assert_stated("1.85", 100.0 * rmse / np.degrees(held.max() - held.min()), "in %")
+
+
+def test_reachable_stiffness_as_docs_controllers_says():
+    from pamsim import KneeParams
+    from pamsim.controllers.stiffness import reachable_stiffness
+
+    low, high = reachable_stiffness(KneeParams(valve={"layout": "3/3-pair"}))
+    assert_stated("2.0", low, "lowest stiffness")
+    assert_stated("97", high, "highest stiffness")

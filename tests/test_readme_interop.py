@@ -1,4 +1,4 @@
-"""Every command and snippet of the README's Gymnasium and FMI section runs as written."""
+"""Every command and snippet of the Gymnasium and FMI page (docs/interop.md) runs as written."""
 import os
 import re
 import subprocess
@@ -12,13 +12,12 @@ pytest.importorskip("pythonfmu")
 pytest.importorskip("fmpy")
 
 ROOT = Path(__file__).resolve().parents[1]
-TITLE = "## Reinforcement learning and co-simulation: Gymnasium and FMI"
+PAGE = ROOT / "docs" / "interop.md"
 
 
 def section_blocks() -> list[tuple[str, str]]:
-    text = (ROOT / "README.md").read_text(encoding="utf-8")
-    section = text.split(TITLE, 1)[1].split("\n## ", 1)[0]
-    return re.findall(r"```(sh|python)\n(.*?)```", section, flags=re.S)
+    text = PAGE.read_text(encoding="utf-8")
+    return re.findall(r"```(sh|python)\n(.*?)```", text, flags=re.S)
 
 
 def test_the_section_has_its_commands_and_snippets():
@@ -26,7 +25,7 @@ def test_the_section_has_its_commands_and_snippets():
     assert kinds.count("python") == 2 and kinds.count("sh") == 3
 
 
-def test_the_readme_interop_section_runs_as_written(tmp_path):
+def test_the_interop_page_runs_as_written(tmp_path):
     (tmp_path / "examples").symlink_to(ROOT / "examples")
     bin_dir = Path(sys.executable).parent
     env = {**os.environ, "PATH": f"{bin_dir}{os.pathsep}{os.environ.get('PATH', '')}"}

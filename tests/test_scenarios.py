@@ -654,3 +654,144 @@ def test_parameter_row_states_value_unit_doc_and_source(section, name):
     assert doc == info.description
     assert source == info.json_schema_extra["source"]
     assert source.strip()
+
+
+# --------------------------------------------------------------------------- changed copies
+
+
+EXAMPLE_SINE = Path(__file__).resolve().parents[1] / "examples" / "knee_sine.toml"
+
+
+def test_with_values_changes_the_named_fields_only():
+    from pamsim import load_scenario
+
+    sine = load_scenario(EXAMPLE_SINE)
+    changed = sine.with_values({"plant.muscle.viscous_friction_Ns": 450.0,
+                                "reference.period_s": 1.0, "controller.kp_per_rad": 5})
+    assert changed.plant.muscle.viscous_friction_Ns == 450.0
+    assert changed.reference.period_s == 1.0 and changed.controller.kp_per_rad == 5.0
+    # everything else is the loaded scenario's, and the scenario itself is unchanged
+    assert changed.plant.muscle.model_copy(update={"viscous_friction_Ns": 300.0}) == \
+        sine.plant.muscle
+    assert changed.plant.valve == sine.plant.valve and changed.simulation == sine.simulation
+    assert changed.reference.low_deg == sine.reference.low_deg
+    assert sine.plant.muscle.viscous_friction_Ns == MuscleParams().viscous_friction_Ns
+    assert sine.reference.period_s == 2.0
+    # what was not given stays unset (tune reads whether a [reference] table was given)
+    assert "reference" in changed.model_fields_set and "disturbances" not in \
+        changed.model_fields_set
+    # the same values written in the file give the same scenario
+    text = EXAMPLE_SINE.read_text().replace("period_s = 2.0", "period_s = 1.0")
+    assert "period_s = 1.0" in text
+    text += "\n[plant.muscle]\nviscous_friction_Ns = 450.0\n[controller]\nkp_per_rad = 5.0\n"
+    assert parse_scenario(text) == changed
+
+
+@pytest.mark.parametrize("values, expected", [
+    ({"plant.muscle.viscous_friction_Ns": -450.0},
+     "plant.muscle.viscous_friction_Ns = -450.0: out of range; allowed [0.0, 100000.0] N s"),
+    ({"plant.valve.max_area_mm2": 0.0}, "plant.valve.max_area_mm2 = 0.0: out of range; "
+                                         "allowed [0.01, 2000.0] mm^2"),
+    ({"plant.musle.radius_mm": 3.0}, "plant.musle: unknown key"),
+    ({"controller.kp": 1.0}, "controller.kp: unknown key"),
+    ({"reference.stride_s": 1.0}, "reference.stride_s: unknown key"),  # a sine has none
+    ({"plant.muscle.radius_mm.x": 1.0}, "plant.muscle.radius_mm is a value, not a table"),
+    ({"plant.muscle.radius_mm": "4"}, "unit mm; allowed [0.5, 100.0] mm"),
+    ({"": 1.0}, "not a dotted key"),
+])
+def test_with_values_refuses_what_a_file_would_refuse(values, expected):
+    from pamsim import load_scenario
+
+    with pytest.raises(ConfigError) as info:
+        load_scenario(EXAMPLE_SINE).with_values(values)
+    assert expected in str(info.value) and "knee-sine (with_values)" in str(info.value)
+
+
+def test_with_values_replaces_a_whole_table_and_keeps_dotted_table_keys():
+    base = Scenario()
+    gait = base.with_values({"reference": {"kind": "gait", "stride_s": 0.9},
+                             "controller": {"kind": "sliding-mode"},
+                             "controller.surface_slope_per_s": 30.0,
+                             "model.values.joint.payload_kg": 1.0})
+    assert gait.reference == GaitReference(stride_s=0.9)
+    assert gait.controller.kind == "sliding-mode" and gait.controller.surface_slope_per_s == 30.0
+    assert gait.model.values == {"joint.payload_kg": 1.0}
+    assert gait.controller_model().joint.payload_kg == 1.0
+    assert base.reference.kind == "sine"
+
+
+def test_a_scenario_changed_out_of_range_never_runs():
+    """Cv = -450 N s was accepted by pydantic's model_copy and failed 68 ms into the run;
+    now every way of changing a value refuses it, naming the field, unit and range."""
+    base = Scenario()
+    with pytest.raises(ConfigError, match=r"viscous_friction_Ns = -450.0: out of range; "
+                                          r"allowed \[0.0, 100000.0\] N s"):
+        base.plant.muscle.model_copy(update={"viscous_friction_Ns": -450.0})
+    muscle = base.plant.muscle
+    with pytest.raises(ConfigError, match="muscle.viscous_friction_Ns"):
+        base.plant.model_copy(update={"muscle": {**muscle.model_dump(),
+                                                 "viscous_friction_Ns": -450.0}})
+    with pytest.raises(ConfigError, match="unknown key"):
+        base.model_copy(update={"plantt": base.plant})
+    # a valid update is the value validation gives
+    copied = base.plant.model_copy(update={"valve": {"max_area_mm2": 20.0}})
+    assert copied.valve == base.plant.valve.model_copy(update={"max_area_mm2": 20.0})
+    assert copied.valve.max_area_mm2 == 20.0 and copied.muscle is base.plant.muscle
+    assert base.model_copy() == base and base.model_copy(deep=True) == base
+
+
+def test_defaults_for_a_table_reference_name_the_file_to_give(tmp_path):
+    from pamsim.checking import check_file
+    from pamsim.scenarios import dump_defaults
+
+    text = dump_defaults("table")
+    assert '# file = "angles.csv"' in text and "time_s,angle_deg" in text
+    path = tmp_path / "table.toml"
+    path.write_text(text)
+    with pytest.raises(ConfigError, match=r"reference.file: required"):
+        check_file(path)
+    shutil.copy(Path(__file__).resolve().parents[1] / "examples" / "step_table.csv",
+                tmp_path / "angles.csv")
+    path.write_text(text.replace('# file = "angles.csv"', 'file = "angles.csv"'))
+    filled = check_file(path)
+    assert "table reference" in filled.summary
+    scenario = load_scenario(path)
+    # every other value is the sine scenario's defaults
+    expected = Scenario().with_values({"reference": {"kind": "table",
+                                                     "file": str(tmp_path / "angles.csv")}})
+    assert scenario.plant == expected.plant and scenario.controller == expected.controller
+    assert scenario.simulation == expected.simulation
+    assert scenario.reference.interpolation == "hold" and not scenario.reference.repeat
+    # the start angle stays derived: the table's first angle
+    assert scenario.start.angle_deg is None
+
+
+@pytest.mark.parametrize("kind", ["square", "triangle", "sine", "gait"])
+def test_defaults_of_a_shape_load_as_they_are(kind):
+    from pamsim.scenarios import dump_defaults
+
+    assert parse_scenario(dump_defaults(kind)).reference.kind == kind
+
+
+def test_defaults_refuse_an_unknown_kind():
+    from pamsim.scenarios import dump_defaults
+
+    with pytest.raises(ValueError, match="unknown kind 'spiral'; choose from square"):
+        dump_defaults("spiral")
+
+
+def test_check_of_a_knee_file_names_the_command_that_runs_it(capsys):
+    from pamsim.cli import main
+
+    assert main(["check", str(EXAMPLE_SINE)]) == 0
+    out = capsys.readouterr().out
+    assert f"run it with `pamsim run {EXAMPLE_SINE} --out DIR`" in out
+    assert out.count("run it with") == 1
+
+
+def test_defaults_command_prints_the_table_template(capsys):
+    from pamsim.cli import main
+
+    assert main(["defaults", "--reference", "table"]) == 0
+    out = capsys.readouterr().out
+    assert 'kind = "table"' in out and '# file = "angles.csv"' in out

@@ -20,7 +20,8 @@ import numpy as np
 from pamsim.config_io import ConfigError
 
 #: Most control samples of one run: the states of every sample are kept in memory
-#: (7 float64 states, the command and the reference: 72 bytes a sample).
+#: (for the knee: 8 float64 states, 2 valve commands, the time and the reference with its
+#: two derivatives, 112 bytes a sample).
 MAX_CONTROL_SAMPLES = 10_000_000
 
 

@@ -1,9 +1,18 @@
 """The base of every parameter set (:class:`Params`) and of every field (:func:`quantity`)."""
 from __future__ import annotations
 
+from collections.abc import Mapping
 from typing import Any, ClassVar, get_args
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
+
+from pamsim.config_io import ConfigError
+
+
+class ParameterError(ConfigError):
+    """An invalid value given to a parameter set from Python (:meth:`Params.model_copy`)."""
+
+    kind = "parameter set"
 
 
 def quantity(default: Any, unit: str, doc: str, source: str, *, si: str | None = None,
@@ -30,6 +39,32 @@ class Params(BaseModel):
     """
 
     model_config = ConfigDict(frozen=True, extra="forbid", validate_default=True, strict=True)
+
+    def model_copy(self, *, update: Mapping[str, Any] | None = None, deep: bool = False):
+        """A copy; with ``update``, validated again as a new parameter set.
+
+        pydantic's ``model_copy`` skips validation; here ``update`` (field name to
+        value, one level: use :meth:`pamsim.Scenario.with_values` for dotted keys)
+        goes through the same checks as a file, so an out-of-range value is refused.
+
+        Raises
+        ------
+        ParameterError
+            A :class:`~pamsim.config_io.ConfigError` naming each invalid field with its
+            unit and allowed range.
+        """
+        if not update:
+            return super().model_copy(deep=deep)
+        data = {name: getattr(self, name) for name in self.model_fields_set}
+        data.update(update)
+        try:
+            copied = type(self).model_validate(data)
+        except ValidationError as error:
+            from pamsim.scenarios import describe_error
+
+            raise ParameterError(f"{type(self).__name__}.model_copy",
+                                 [describe_error(e, type(self)) for e in error.errors()]) from None
+        return super(Params, copied).model_copy(deep=True) if deep else copied
 
 
 def tables_start_from_defaults(cls, data, names):
@@ -76,7 +111,8 @@ class SampleRateOfTable:
         return getattr(self, self.sample_rate_table).sample_rate_hz
 
 
-__all__ = ["Params", "SampleRate", "SampleRateOfTable", "quantity", "tables_start_from_defaults"]
+__all__ = ["ParameterError", "Params", "SampleRate", "SampleRateOfTable", "quantity",
+           "tables_start_from_defaults"]
 
 
 def field_owner(model: type[BaseModel], dotted: str) -> tuple[type[BaseModel], str]:

@@ -15,7 +15,8 @@ where to start::
     [start]               # StartParams
 
 An unknown key, a wrong type or an out-of-range value raises :class:`ConfigError`
-naming the field, its unit and its allowed range.
+naming the field, its unit and its allowed range. A loaded scenario is changed by
+:meth:`Scenario.with_values`, with the same keys and the same validation.
 """
 from __future__ import annotations
 
@@ -60,7 +61,7 @@ class Scenario(Params):
     @model_validator(mode="before")
     @classmethod
     def _controller_kind_defaults_to_pid(cls, data):
-        """A ``[controller]`` table without ``kind`` is the PID (as files before kinds were)."""
+        """A ``[controller]`` table without ``kind`` is the PID, the paper's controller."""
         if isinstance(data, dict) and isinstance(data.get("controller"), dict):
             if "kind" not in data["controller"]:
                 data = {**data, "controller": {"kind": "pid", **data["controller"]}}
@@ -97,6 +98,50 @@ class Scenario(Params):
                 + d.sensors.pressure_noise_bar > 0.0, d.sensors.angle_resolution_deg,
                 d.valve.delay_s)
 
+    def with_values(self, values: typing.Mapping[str, typing.Any],
+                    source: str | None = None) -> Scenario:
+        """A copy of this scenario with fields changed by their dotted keys, validated.
+
+        The keys are those of a scenario file (``"plant.muscle.viscous_friction_Ns"``,
+        ``"controller.kp_per_rad"``, ``"reference.period_s"``; a key of a table of
+        plant values such as ``[model.values]`` keeps its dots:
+        ``"model.values.joint.payload_kg"``), and the values are given in the file's
+        units (mm, deg, bar as the field names say). The changed scenario is
+        validated as a file is, so a value out of range is refused with the field,
+        its unit and its allowed range, never run. A value that is a dict replaces
+        that whole table, as a table in a file does: fields it omits take their
+        defaults (``{"reference": {"kind": "gait", "stride_s": 0.9}}`` switches the
+        reference's kind).
+
+        Parameters
+        ----------
+        values : mapping of str to value
+            ``{dotted key: value}``, applied in order.
+        source : str, optional
+            What the error message names as the source (default: the scenario's
+            name and ``with_values``).
+
+        Returns
+        -------
+        Scenario
+            A new scenario; this one is unchanged (scenarios are frozen).
+
+        Raises
+        ------
+        ConfigError
+            If a key names no field or a value is invalid; one line per problem.
+
+        Examples
+        --------
+        >>> from pamsim import load_scenario
+        >>> sine = load_scenario("examples/knee_sine.toml")
+        >>> fast = sine.with_values({"plant.muscle.viscous_friction_Ns": 450.0,
+        ...                          "reference.period_s": 1.0})
+        >>> fast.plant.muscle.viscous_friction_Ns
+        450.0
+        """
+        return with_values(self, values, source)
+
     def run(self, engine: str = "compiled", **overrides):
         """Simulate this scenario; keyword ``overrides`` go to :func:`~pamsim.simulation.simulate`."""
         s, start = self.simulation, self.start
@@ -107,6 +152,74 @@ class Scenario(Params):
                       disturbances=self.active_disturbances(), model=self.controller_model())
         kwargs.update(overrides)
         return simulate(self.plant, self.controller, self.reference, **kwargs)
+
+
+def with_values(params: BaseModel, values: typing.Mapping[str, typing.Any],
+                source: str | None = None):
+    """``params`` (a scenario, a rig scenario or any parameter set) with fields changed by
+    dotted key, validated as a file of its kind is; see :meth:`Scenario.with_values`.
+
+    Raises
+    ------
+    ConfigError
+        Naming each invalid key or value, with its unit and allowed range.
+    """
+    model = type(params)
+    if source is None:
+        name = getattr(params, "name", None)
+        source = (f"{shorten(name, 80)} " if isinstance(name, str) and name else "") + \
+            "(with_values)"
+    if not isinstance(values, typing.Mapping):
+        raise ConfigError(source, [f"with_values takes a mapping of dotted keys to values, "
+                                   f"not {type(values).__name__}"])
+    data = {name: getattr(params, name) for name in params.model_fields_set}
+    problems = []
+    for key, value in values.items():
+        if not isinstance(key, str) or not key or any(not part for part in key.split(".")):
+            problems.append(f"{shown(key)}: not a dotted key (e.g. \"plant.muscle.radius_mm\")")
+            continue
+        problem = _set_dotted(data, params, model, key.split("."), value, key)
+        if problem is not None:
+            problems.append(problem)
+    if problems:
+        raise ConfigError(source, problems)
+    try:
+        return model.model_validate(data)
+    except ValidationError as error:
+        raise ConfigError(source, [describe_error(e, model) for e in error.errors()]) from None
+
+
+def _set_dotted(data: dict, current, model, parts: list[str], value, key: str) -> str | None:
+    """Set ``parts`` in ``data`` (the fields of ``current``, a ``model``), copying each
+    table on the way as a dict of its fields; a problem that validation cannot name, or
+    None. Unknown keys are set as given, for validation to name."""
+    part, rest = parts[0], parts[1:]
+    if not rest:
+        data[part] = value
+        return None
+    fields = model.model_fields if model is not None else {}
+    info = fields.get(part)
+    candidates = _unwrap(info.annotation) if info is not None else []
+    if info is not None and not candidates:
+        if typing.get_origin(info.annotation) is dict or info.annotation is dict:
+            table = data.get(part, getattr(current, part, None))
+            data[part] = {**(table if isinstance(table, dict) else {}), ".".join(rest): value}
+            return None
+        done = key[:len(key) - len(".".join(rest)) - 1]
+        return f"{key}: {done} is a value, not a table (no key below it)"
+    node = data[part] if part in data else getattr(current, part, None)
+    inner = node if isinstance(node, BaseModel) else None
+    if isinstance(node, BaseModel):
+        node = node.model_dump()
+    node = dict(node) if isinstance(node, dict) else {}
+    sub = None
+    if len(candidates) == 1:
+        sub = candidates[0]
+    elif candidates:  # a discriminated union: the table's kind chooses
+        by_tag = {c.model_fields["kind"].default: c for c in candidates}
+        sub = by_tag.get(node.get("kind"))
+    data[part] = node
+    return _set_dotted(node, inner, sub, rest, value, key)
 
 
 def load_scenario(path: str | Path) -> Scenario:
@@ -418,6 +531,65 @@ def dump_scenario(scenario: Scenario, sources: dict[str, str] | None = None) -> 
                          + ("factors on" if name == "scale" else "values of") + " plant parameters")
             lines += [f"{json.dumps(key)} = {toml_value(value)}" for key, value in table.items()]
     return "\n".join(lines) + "\n"
+
+
+#: Reference kinds ``pamsim defaults --reference`` writes a scenario for.
+DEFAULT_KINDS = ("square", "triangle", "sine", "gait", "table")
+#: The example table shipped in a clone of pamsim, named in the table template.
+EXAMPLE_TABLE = "examples/step_table.csv"
+
+
+def dump_defaults(kind: str = "sine") -> str:
+    """The scenario ``pamsim defaults --reference KIND`` prints: every default written out.
+
+    For ``square``, ``triangle``, ``sine`` and ``gait`` it is the paper's Table II
+    scenario of that reference, and loads as it is. A ``table`` reference reads the
+    user's own CSV file, which no default can name: its ``file`` line is written as a
+    comment that says what the file holds and where a relative path is read from,
+    and the file loads once that line names a file (until then ``pamsim check``
+    answers ``reference.file: required``). Every other value is the sine scenario's.
+
+    Raises
+    ------
+    ValueError
+        For a kind not in :data:`DEFAULT_KINDS`.
+    """
+    from pamsim.studies.paper import paper_scenarios
+
+    if kind not in DEFAULT_KINDS:
+        raise ValueError(f"--reference: unknown kind {kind!r}; choose from "
+                         f"{', '.join(DEFAULT_KINDS)}")
+    if kind != "table":
+        return dump_scenario(paper_scenarios()[kind])
+    from pamsim.references import TableReference
+
+    sine = paper_scenarios()["sine"].model_copy(update={
+        "name": "knee-table", "description": "The paper's knee tracking a table of angles"})
+    lines = dump_scenario(sine).splitlines()
+    start, end = lines.index("[reference]"), lines.index("[simulation]") - 1
+    table = ["[reference]"]
+    for name, info in TableReference.model_fields.items():
+        unit, source = _meta(info)
+        comment = f"{info.description}" + (f" [{unit}]" if unit != "-" else "") + \
+            (f"; {source}" if source else "")
+        if name == "file":
+            table += [
+                f"# file = \"angles.csv\"  # {comment}",
+                "#   required: no default can name your file. Set it to a CSV file with the header",
+                "#   row time_s,angle_deg and one row per sample (time in s, knee angle in deg); a",
+                "#   relative path is read from this file's folder. A clone of pamsim ships one,",
+                f"#   {EXAMPLE_TABLE}, which examples/knee_table.toml runs."]
+        else:
+            value = info.default
+            table.append(f"{name} = {toml_value(value)}  # {comment}")
+    lines[start:end] = table
+    angle = next(i for i, line in enumerate(lines) if line.startswith("# angle_deg = "))
+    description = StartParams.model_fields["angle_deg"].description
+    lines[angle] = (f"# angle_deg =   (derived: the table's first angle)  # {description} [deg]; "
+                    + _meta(StartParams.model_fields["angle_deg"])[1])
+    header = ["# The reference is your table: name its file in [reference] (file = ...) before",
+              "# running; `pamsim check` and `pamsim run` answer reference.file: required until then."]
+    return "\n".join(lines[:2] + header + lines[2:]) + "\n"
 
 
 def toml_section(section: str, model: BaseModel, resolved: dict | None = None, *,
