@@ -1,17 +1,86 @@
-"""The compiled-kernel cache folder follows the compiled source and nothing else."""
+"""The compiled-kernel cache folder follows what kernels are compiled from, and nothing else."""
 from pathlib import Path
+
+import pytest
 
 from pamsim import _jit_cache
 
 
-def test_cache_folder_changes_with_compiled_source_only(tmp_path):
-    (tmp_path / "law.py").write_text("from numba import njit\n@njit\ndef f(x):\n    return x\n")
-    (tmp_path / "cli.py").write_text("print('hello')\n")
-    first = _jit_cache.source_hash(tmp_path)
-    (tmp_path / "cli.py").write_text("print('hello, world')\n")
-    assert _jit_cache.source_hash(tmp_path) == first  # no compiled code changed
-    (tmp_path / "law.py").write_text("from numba import njit\n@njit\ndef f(x):\n    return 2 * x\n")
-    assert _jit_cache.source_hash(tmp_path) != first
+def _toy_package(root: Path) -> Path:
+    """A package laid out as pamsim: a kernel root, a parameter set it imports (no
+    njit), a module only the command line imports."""
+    package = root / "pamsim"
+    for folder in ("engine", "params", "cli"):
+        (package / folder).mkdir(parents=True)
+        (package / folder / "__init__.py").write_text("")
+    (package / "_jit_cache.py").write_text("")
+    (package / "engine" / "loop.py").write_text(
+        "from numba import njit\n\nfrom pamsim.params import (\n    knee,\n)\n"
+        "SLOT = knee.FIELDS.index('b')\n@njit\ndef f(p):\n    return p[SLOT]\n")
+    (package / "params" / "knee.py").write_text("FIELDS = ('a', 'b')\n")
+    (package / "cli" / "main.py").write_text("from pamsim.engine import loop\nprint('hi')\n")
+    return package
+
+
+def test_the_key_covers_what_kernels_import_and_not_the_command_line(tmp_path):
+    package = _toy_package(tmp_path)
+    sources = {p.relative_to(package).as_posix() for p in _jit_cache.compiled_sources(package)}
+    assert {"engine/loop.py", "params/__init__.py", "params/knee.py"} <= sources
+    assert "cli/main.py" not in sources
+    first = _jit_cache.source_hash(package, target="cpu")
+    (package / "cli" / "main.py").write_text("from pamsim.engine import loop\nprint('hello')\n")
+    assert _jit_cache.source_hash(package, target="cpu") == first  # nothing compiled changed
+    (package / "params" / "knee.py").write_text("FIELDS = ('b', 'a')\n")  # a reordered layout
+    assert _jit_cache.source_hash(package, target="cpu") != first
+    assert _jit_cache.source_hash(package, target="another cpu") != \
+        _jit_cache.source_hash(package, target="cpu")
+
+
+def test_the_packages_own_layouts_are_in_the_key():
+    sources = {p.relative_to(_jit_cache._PACKAGE).as_posix()
+               for p in _jit_cache.compiled_sources()}
+    assert {"params/knee.py", "params/base.py", "plants/layout.py", "plants/knee.py",
+            "engine/loop.py", "engine/codegen.py", "controllers/pid.py", "laws/flow.py",
+            "units.py"} <= sources
+    assert not any(s.startswith(("cli/", "app/", "plots/")) for s in sources)
+
+
+@pytest.mark.slow
+def test_reordered_parameter_fields_get_a_new_cache_and_the_right_answer(tmp_path):
+    """Two fields of a parameter set swapped (physically nothing) in a copy of the package:
+    the copy's kernels are keyed anew, so the run that shares this process's kernel cache
+    still gives the sine run's NRMSE (a stale kernel read its packed slots swapped)."""
+    import os
+    import re
+    import shutil
+    import subprocess
+    import sys
+
+    copy = tmp_path / "src" / "pamsim"
+    shutil.copytree(_jit_cache._PACKAGE, copy, ignore=shutil.ignore_patterns("__pycache__"))
+    knee = copy / "params" / "knee.py"
+    text = knee.read_text(encoding="utf-8")
+    fields = re.findall(r"^    (viscous_friction_Ns|coulomb_friction_N): .*$", text, re.MULTILINE)
+    assert len(fields) == 2
+    first, second = (re.search(rf"^    {name}: .*?(?=^    \w+: |^\S|^$)", text,
+                               re.MULTILINE | re.DOTALL) for name in fields)
+    swapped = (text[:first.start()] + second.group(0) + text[first.end():second.start()]
+               + first.group(0) + text[second.end():])
+    knee.write_text(swapped, encoding="utf-8")
+    assert _jit_cache.source_hash(copy) != _jit_cache.source_hash()
+
+    from pamsim import KneeParams, PIDParams, SineReference, simulate
+
+    here = simulate(KneeParams(), PIDParams(), SineReference(), duration=2.0).metrics()
+    script = ("from pamsim import KneeParams, PIDParams, SineReference, simulate, _jit_cache\n"
+              "r = simulate(KneeParams(), PIDParams(), SineReference(), duration=2.0)\n"
+              "print(_jit_cache.__file__, r.metrics().nrmse_pct)\n")
+    env = {**os.environ, "PYTHONPATH": str(copy.parent),
+           "NUMBA_CACHE_DIR": str(_jit_cache.cache_dir().parent)}
+    out = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True,
+                         text=True, timeout=600, check=True).stdout.split()
+    assert Path(out[0]).is_relative_to(copy)
+    assert abs(float(out[1]) - here.nrmse_pct) < 1e-9
 
 
 def test_pamsim_functions_cache_in_its_folder_and_others_do_not(tmp_path):
@@ -24,6 +93,7 @@ def test_pamsim_functions_cache_in_its_folder_and_others_do_not(tmp_path):
 
     assert numba.config.CACHE_DIR != str(_jit_cache.CACHE_DIR)  # not set for the process
     assert _jit_cache.CACHE_DIR.name == f"numba-{_jit_cache.source_hash()}"
+    assert _jit_cache.CACHE_DIR == _jit_cache.cache_dir()  # computed once
     assert Path(rhs_into._cache._cache_path).is_relative_to(_jit_cache.CACHE_DIR)
     # a user's function, in a file outside the package, is cached by numba's usual locators
     source = tmp_path / "users_module.py"
