@@ -213,7 +213,7 @@ def test_help_imports_no_numerical_library():
 def test_the_compile_notice_appears_when_numba_compiles_and_only_then(tmp_path):
     import importlib.util
 
-    from pamsim.compile_notice import MESSAGE, compile_notice
+    from pamsim.compile_notice import PREFIX, WHY, compile_notice
 
     source = tmp_path / "fresh_kernel.py"
     source.write_text("from numba import njit\n@njit\ndef triple(x):\n    return 3 * x\n")
@@ -224,7 +224,8 @@ def test_the_compile_notice_appears_when_numba_compiles_and_only_then(tmp_path):
     with compile_notice(stream, interactive=False):
         assert module.triple(2) == 6  # compiles now
         assert module.triple(3) == 9  # already compiled
-    assert stream.getvalue() == MESSAGE + "\n"  # one line, once
+    # one line, once, saying what and why
+    assert stream.getvalue() == f"{PREFIX} fresh_kernel.triple ({WHY})...\n"
     quiet = io.StringIO()
     with compile_notice(quiet, interactive=False):
         assert module.triple(4) == 12
@@ -232,28 +233,37 @@ def test_the_compile_notice_appears_when_numba_compiles_and_only_then(tmp_path):
     live = io.StringIO()
     with compile_notice(live, interactive=True, interval=0.01):
         assert module.triple(2.5) == 7.5  # a new signature: compiles
-    assert live.getvalue().startswith(MESSAGE) and live.getvalue().endswith("s)\n")
-    assert "done" in live.getvalue()
+    assert live.getvalue().startswith(f"\r{PREFIX} fresh_kernel.triple ({WHY})")
+    assert "done" in live.getvalue() and live.getvalue().endswith("\n")
 
 
-def test_simulate_batch_restores_numbas_thread_count():
+def test_the_compile_notice_names_a_kernel_in_words():
+    from pamsim.compile_notice import describe
+    from pamsim.engine.dispatch import kernel
+    from pamsim.engine.tableau import TABLEAUS
+
+    module = kernel("knee", "rhs_into_orifice", "pid", TABLEAUS["rk4"])
+    assert describe(module.run_loop.py_func) == (
+        "the knee loop with the pid controller (rhs_into_orifice, the rk4 tableau)")
+    step = module.step.py_func
+    assert describe(step) == "the knee plant's step (rhs_into_orifice, the rk4 tableau)"
+
+
+def test_simulate_batch_uses_the_threads_asked_for_and_leaves_numba_alone():
     import numba
 
     from pamsim.batch import simulate_batch
     from pamsim.params import KneeParams, PIDParams
     from pamsim.references import SineReference
 
-    if numba.config.NUMBA_NUM_THREADS < 2:
-        pytest.skip("one thread only")
     before = numba.get_num_threads()
-    numba.set_num_threads(1)
-    try:
-        result = simulate_batch([KneeParams()] * 2, [PIDParams()] * 2, [SineReference()] * 2,
-                                duration=0.2, threads=2)
-        assert result.threads == 2
-        assert numba.get_num_threads() == 1
-    finally:
-        numba.set_num_threads(before)
+    plants = [KneeParams()] * 3
+    two = simulate_batch(plants, PIDParams(), SineReference(), duration=0.2, threads=2)
+    one = simulate_batch(plants, PIDParams(), SineReference(), duration=0.2, threads=1)
+    many = simulate_batch(plants[:2], PIDParams(), SineReference(), duration=0.2, threads=8)
+    assert (two.threads, one.threads, many.threads) == (2, 1, 2)  # never more than the runs
+    np.testing.assert_array_equal(two.metrics, one.metrics)  # the same code on each thread
+    assert numba.get_num_threads() == before
 
 
 def test_run_defaults_have_one_source():

@@ -67,14 +67,20 @@ def test_a_new_field_gets_a_slot_without_numbering():
 # --- one source for every kernel --------------------------------------------------------------
 
 def test_kernels_are_rendered_from_the_loop_file_itself():
+    """A kernel is the loop file rebound to its plant, controller and step module; a step
+    module is the tableau's stepper (or the generic stepper file) bound to the plant."""
     _, _, body = codegen.split_bindings(codegen.LOOP_SOURCE.read_text(encoding="utf-8"))
     for controller in ("pid", "table"):
-        text = codegen.render_kernel("knee", "rhs_into_orifice", controller, TABLEAUS["rk4"])
+        text = codegen.render_kernel("knee", "rhs_into_orifice", controller, "some.step_module")
         assert text.endswith(body)
         assert f"from pamsim.controllers.{controller} import update as controller_update" in text
-    generic = codegen.render_kernel("knee", "rhs_into", "pid", None)
+        assert "from some.step_module import step\n" in text
     _, _, stepper = codegen.split_bindings(codegen.STEPPER_SOURCE.read_text(encoding="utf-8"))
-    assert stepper in generic and generic.endswith(body)
+    generic = codegen.render_step("knee", "rhs_into", None)
+    assert stepper in generic and generic.endswith("step = rk_step\n")
+    rk4 = codegen.render_step("knee", "rhs_into_orifice", TABLEAUS["rk4"])
+    assert "rhs_into_orifice as rhs_into" in rk4
+    assert rk4.endswith(codegen.render_stepper(TABLEAUS["rk4"]))
 
 
 def test_rebinding_the_loop_with_its_own_bindings_gives_it_back():

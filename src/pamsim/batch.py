@@ -2,21 +2,21 @@
 
 The runs share a duration, control period, step and method; each has its own
 plant parameters, PID gains and reference. Python validates and packs them
-into arrays once; one compiled kernel runs them in parallel (numba ``prange``)
+into arrays once; one compiled kernel runs them in parallel (a compiled part per
+thread, without the GIL: :mod:`pamsim.engine.parts`)
 and returns Table II metrics per run, and the trajectories on request.
 """
 from __future__ import annotations
 
 import math
-import os
 import time as _time
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-import numba
 import numpy as np
 
 from pamsim.engine.dispatch import kernel
+from pamsim.engine.parts import default_threads
 from pamsim.params import (
     DEFAULT_DURATION_S,
     DEFAULT_PRESSURE_MARGIN,
@@ -100,8 +100,9 @@ def simulate_batch(plants, controllers, references, *, duration: float = DEFAULT
         Also return every run's states and commands at the control instants
         (n x (m+1) x 8 floats: mind the memory for large batches).
     threads : int, optional
-        Threads of the kernel (default: all cores numba sees); numba's thread
-        count is restored afterwards.
+        Threads the runs are split over (default: the cores available to the
+        process; never more than the runs). Each runs a compiled part of the batch
+        without the GIL.
     models : KneeParams or sequence, optional
         The controllers' models of the plants (default: each run's plant).
     disturbances : Disturbances or sequence, optional
@@ -176,24 +177,17 @@ def simulate_batch(plants, controllers, references, *, duration: float = DEFAULT
     metrics = np.empty((n, 3))
     codes = np.zeros(n, dtype=np.int64)
     failed_times = np.zeros(n)
-    previous = numba.get_num_threads()
-    if threads is not None:
-        numba.set_num_threads(max(1, min(int(threads), numba.config.NUMBA_NUM_THREADS)))
-    used = numba.get_num_threads()
+    if len(laws) == 1:
+        module = kernel(first.plant, laws.pop(), first.controller, tableau)
+    else:  # mixed flow laws: the dispatching right-hand side
+        module = kernel(first.plant, "rhs_into", first.controller, tableau)
     started = _time.perf_counter()
-    try:
-        if len(laws) == 1:
-            module = kernel(first.plant, laws.pop(), first.controller, tableau)
-        else:  # mixed flow laws: the dispatching right-hand side
-            module = kernel(first.plant, "rhs_into", first.controller, tableau)
-        module.run_batch(x0, params, model_params, first.times, first.steps, first.dts, tableau.a,
-                         tableau.b, tableau.c, reference_samples, reference_index, gains,
-                         controller_states,
-                         first.schedule_slots, schedule_values, noise, first.quantum, first.delay,
-                         pressure_margin, trajectories, keep_states, keep_commands, metrics, codes,
-                         failed_times)
-    finally:
-        numba.set_num_threads(previous)
+    used = module.run_batch(x0, params, model_params, first.times, first.steps, first.dts,
+                            tableau.a, tableau.b, tableau.c, reference_samples, reference_index,
+                            gains, controller_states, first.schedule_slots, schedule_values,
+                            noise, first.quantum, first.delay, pressure_margin, trajectories,
+                            keep_states, keep_commands, metrics, codes, failed_times,
+                            threads=threads)
     wall = _time.perf_counter() - started
     failed = codes != 0
     messages = [f"run {i}: failed at t = {failed_times[i]:.6g} s: "
@@ -201,11 +195,6 @@ def simulate_batch(plants, controllers, references, *, duration: float = DEFAULT
     return BatchResult(metrics, failed, messages, first.times,
                        keep_states if trajectories else None, wall, used,
                        keep_commands if trajectories else None)
-
-
-def default_threads() -> int:
-    """Cores available to this process."""
-    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
 
 
 __all__ = ["BatchResult", "METRIC_NAMES", "simulate_batch", "default_threads"]

@@ -1,7 +1,9 @@
 """One dispatch for every run: the kernel of a plant, flow law, controller and tableau.
 
-:func:`kernel` renders the kernel module the first time a combination is asked
-for (:func:`pamsim.engine.codegen.render_kernel`), writes it into pamsim's
+:func:`kernel` renders the step module of the plant, flow law and tableau
+(:func:`pamsim.engine.codegen.render_step`) and the kernel module that imports it
+(:func:`pamsim.engine.codegen.render_kernel`) the first time a combination is asked
+for, writes them into pamsim's
 compiled-kernel cache (a folder named by the hash of pamsim's compiled sources,
 so an edit to a law renders and compiles afresh) and imports it; numba caches its
 machine code beside it. Every entry point (``simulate``, ``simulate_batch``,
@@ -18,15 +20,27 @@ import types
 from pathlib import Path
 
 from pamsim import _jit_cache
-from pamsim.engine.codegen import render_kernel
+from pamsim.engine.codegen import render_kernel, render_step
 from pamsim.engine.tableau import TABLEAUS, ButcherTableau
 
 _LOADED: dict[str, types.ModuleType] = {}
+_DESCRIPTIONS: dict[str, str] = {}
+
+
+def description(module_name: str) -> str:
+    """What a rendered module is, in words (for the compile notice)."""
+    return _DESCRIPTIONS.get(module_name, module_name)
 
 
 def kernel_folder() -> Path:
     """Where rendered kernels are kept (inside the numba cache of this source)."""
     return Path(_jit_cache.CACHE_DIR) / "kernels"
+
+
+def step_key(plant: str, rhs: str, tableau: ButcherTableau) -> str:
+    """File-name key of a step module; ``generic`` for a tableau that is not built in."""
+    method = tableau.name if TABLEAUS.get(tableau.name) is tableau else "generic"
+    return f"step_{plant}_{rhs}_{method}".replace("-", "_")
 
 
 def kernel_key(plant: str, rhs: str, controller: str, tableau: ButcherTableau) -> str:
@@ -65,10 +79,25 @@ def kernel(plant: str, rhs: str, controller: str, tableau: ButcherTableau) -> ty
     if key in _LOADED:
         return _LOADED[key]
     builtin = TABLEAUS.get(tableau.name) is tableau
+    stepping = step_key(plant, rhs, tableau)
+    method = f"the {tableau.name} tableau" if builtin else "a tableau given as arrays"
+    if stepping not in _LOADED:
+        _DESCRIPTIONS[f"pamsim._kernels.{stepping}"] = (
+            f"the {plant} plant's step ({rhs}, {method})")
+        _LOADED[stepping] = _load(stepping, render_step(plant, rhs, tableau if builtin else None))
+    _DESCRIPTIONS[f"pamsim._kernels.{key}"] = (
+        f"the {plant} loop with the {controller} controller ({rhs}, {method})")
+    module = _load(key, render_kernel(plant, rhs, controller, _LOADED[stepping].__name__))
+    _LOADED[key] = module
+    return module
+
+
+def _load(key: str, text: str) -> types.ModuleType:
+    """Write a rendered module into the kernel folder (if changed) and import it."""
     folder = kernel_folder()
     fresh = not folder.exists()
     path = folder / f"{key}.py"
-    _write_if_changed(path, render_kernel(plant, rhs, controller, tableau if builtin else None))
+    _write_if_changed(path, text)
     if fresh:  # a new source: the folders of sources long unused go
         _jit_cache.prune_stale()
     if not _LOADED:
@@ -78,5 +107,4 @@ def kernel(plant: str, rhs: str, controller: str, tableau: ButcherTableau) -> ty
     module = importlib.util.module_from_spec(spec)
     sys.modules[name] = module
     spec.loader.exec_module(module)
-    _LOADED[key] = module
     return module

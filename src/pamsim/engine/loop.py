@@ -29,10 +29,11 @@ generic stepper). The reference path (:mod:`pamsim.engine.oracle`) calls the sam
 import math
 
 import numpy as np
-from numba import njit, prange
+from numba import njit
 
 # <bindings>
 from pamsim.controllers.pid import update as controller_update
+from pamsim.engine.parts import parts_for, run_in_parts
 from pamsim.engine.stepper import rk_step as step
 from pamsim.plants.knee import (
     N_INPUTS,
@@ -147,7 +148,8 @@ def run_loop(x0, p, model, times, steps, dts, a, b, c, reference, gains, control
     history = np.zeros((delay + 1, N_INPUTS))
     applied = np.empty(N_INPUTS)
     row = np.empty(3)
-    # element by element, here and below: a slice would be a view to count references of
+    # element by element, here and below: a slice would be a view to count references of,
+    # and a slice assignment compiles numba's shape-mismatch message (seconds of compile)
     for k in range(n):
         states[0, k] = x[k]
     total = 0
@@ -166,7 +168,8 @@ def run_loop(x0, p, model, times, steps, dts, a, b, c, reference, gains, control
             total += 1
             code = check_state(x_new, p_live, pressure_margin)
             if code != 0:
-                states[m, :] = x_new
+                for k in range(n):
+                    states[m, k] = x_new[k]
                 return code, total, t0 + (j + 1) * dt
             for k in range(n):
                 x[k] = x_new[k]
@@ -178,10 +181,6 @@ def run_loop(x0, p, model, times, steps, dts, a, b, c, reference, gains, control
     for k in range(N_INPUTS):
         commands[m, k] = applied[k]
     return 0, total, times[m]
-
-
-#: Groups of runs a batch is split into for its threads (each reuses its scratch arrays).
-BATCH_CHUNKS = 64
 
 
 @njit(cache=True, error_model="numpy")
@@ -209,43 +208,53 @@ def tracking_metrics_into(reference, states, code, out):
     out[2] = 100.0 * rms / (high - low) if high > low else np.nan
 
 
-@njit(cache=True, parallel=True, error_model="numpy")
-def run_batch(x0, params, models, times, steps, dts, a, b, c, references, reference_index,
-              gains, controller_states, schedule_slots, schedule_values, noise, quantum, delay,
-              pressure_margin, keep, trajectories, kept_commands, metrics, codes, failed_times):
-    """:func:`run_loop` for every row of the inputs, in parallel; metrics per run.
+@njit(cache=True, nogil=True, error_model="numpy")
+def run_batch_part(part, parts, x0, params, models, times, steps, dts, a, b, c, references,
+                   reference_index, gains, controller_states, schedule_slots, schedule_values,
+                   noise, quantum, delay, pressure_margin, keep, trajectories, kept_commands,
+                   metrics, codes, failed_times):
+    """:func:`run_loop` for the runs ``part, part + parts, ...`` of a batch; metrics per run.
 
     Row ``r`` of ``x0``, ``params``, ``models``, ``gains``, ``controller_states``,
     ``schedule_values`` and ``noise`` is run ``r``; its reference is
     ``references[reference_index[r]]`` (runs share their references' samples). ``keep``
     stores each run's states and commands in ``trajectories[r]`` and
-    ``kept_commands[r]`` (else scratch arrays, one per group of :data:`BATCH_CHUNKS`
-    interleaved runs, so that a large batch does not allocate, and fault in, the
-    memory of a trajectory for every run).
+    ``kept_commands[r]`` (else one scratch array per part, reused by its runs, so
+    that a large batch does not allocate, and fault in, the memory of a trajectory
+    for every run). Compiled without the GIL: :func:`run_batch` runs the parts on
+    threads.
     """
     runs = x0.shape[0]
     m = times.size - 1
-    chunks = min(runs, BATCH_CHUNKS)
-    for k in prange(chunks):  # runs k, k + chunks, ...: one scratch array each, reused
-        scratch_states = np.empty((0 if keep else m + 1, N_STATES))
-        scratch_commands = np.empty((0 if keep else m + 1, N_INPUTS))
-        for r in range(k, runs, chunks):
-            states = trajectories[r] if keep else scratch_states
-            commands = kept_commands[r] if keep else scratch_commands
-            reference = references[reference_index[r]]
-            code, total, t_end = run_loop(x0[r], params[r], models[r], times, steps, dts, a, b,
-                                          c, reference, gains[r], controller_states[r],
-                                          schedule_slots, schedule_values[r], noise[r], quantum,
-                                          delay, pressure_margin, states, commands)
-            codes[r], failed_times[r] = code, t_end
-            tracking_metrics_into(reference, states, code, metrics[r])
+    scratch_states = np.empty((0 if keep else m + 1, N_STATES))
+    scratch_commands = np.empty((0 if keep else m + 1, N_INPUTS))
+    for r in range(part, runs, parts):
+        states = trajectories[r] if keep else scratch_states
+        commands = kept_commands[r] if keep else scratch_commands
+        reference = references[reference_index[r]]
+        code, total, t_end = run_loop(x0[r], params[r], models[r], times, steps, dts, a, b, c,
+                                      reference, gains[r], controller_states[r], schedule_slots,
+                                      schedule_values[r], noise[r], quantum, delay,
+                                      pressure_margin, states, commands)
+        codes[r], failed_times[r] = code, t_end
+        tracking_metrics_into(reference, states, code, metrics[r])
 
 
-@njit(cache=True, parallel=True, error_model="numpy")
-def advance_batch(instants, times, steps, dts, a, b, c, x, p_live, models, references, gains,
-                  controller_states, schedule_slots, schedule_values, noise, quantum, history,
-                  delay, pressure_margin, measurements, applied, codes, failed_times):
-    """One control interval of each of N loops, in parallel: :func:`run_loop` stepped from outside.
+def run_batch(*args, threads=None):
+    """:func:`run_batch_part` over every run (its arguments after ``part, parts``), split
+    over ``threads`` threads (default: the cores available); returns the parts used."""
+    parts = parts_for(args[0].shape[0], threads)
+    run_in_parts(run_batch_part, args, parts)
+    return parts
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def advance_batch_part(part, parts, instants, times, steps, dts, a, b, c, x, p_live, models,
+                       references, gains, controller_states, schedule_slots, schedule_values,
+                       noise, quantum, history, delay, pressure_margin, measurements, applied,
+                       codes, failed_times):
+    """One control interval of the loops ``part, part + parts, ...`` of N: :func:`run_loop`
+    stepped from outside (:func:`advance_batch` runs the parts on threads).
 
     Run ``r``, at instant ``i = instants[r]`` (``i < m``), does what :func:`run_loop`
     does over its interval ``i``: :func:`control_instant`, then ``steps[i]`` steps
@@ -264,17 +273,19 @@ def advance_batch(instants, times, steps, dts, a, b, c, x, p_live, models, refer
     """
     runs = x.shape[0]
     n = x.shape[1]
-    for r in prange(runs):
+    stages = np.empty((b.size, n))
+    x_stage = np.empty(n)
+    x_new = np.empty(n)
+    measurement = np.empty(N_MEASUREMENTS)
+    command = np.zeros(N_INPUTS)
+    row = np.empty(3)
+    for r in range(part, runs, parts):
         if codes[r] != 0:
             continue
         i = instants[r]
         xr, pr, u = x[r], p_live[r], applied[r]
-        stages = np.empty((b.size, n))
-        x_stage = np.empty(n)
-        x_new = np.empty(n)
-        measurement = np.empty(N_MEASUREMENTS)
-        command = np.zeros(N_INPUTS)
-        row = np.empty(3)
+        for k in range(N_INPUTS):
+            command[k] = 0.0
         control_instant(i, times[i], xr, pr, models[r], references[r], gains[r],
                         controller_states[r], schedule_slots, schedule_values[r], noise[r],
                         quantum, history[r], delay, measurement, command, u, row)
@@ -285,7 +296,8 @@ def advance_batch(instants, times, steps, dts, a, b, c, x, p_live, models, refer
             step(t0 + j * dt, xr, u, pr, dt, a, b, c, stages, x_stage, x_new)
             constrain(x_new, pr)
             code = check_state(x_new, pr, pressure_margin)
-            xr[:] = x_new
+            for k in range(n):
+                xr[k] = x_new[k]
             if code != 0:
                 codes[r], failed_times[r] = code, t0 + (j + 1) * dt
                 break
@@ -304,3 +316,11 @@ def advance_batch(instants, times, steps, dts, a, b, c, x, p_live, models, refer
             q = quantum[k]
             if q > 0.0:
                 y[k] = q * math.floor(y[k] / q + 0.5)
+
+
+def advance_batch(*args, threads=None):
+    """:func:`advance_batch_part` over every loop (its arguments after ``part, parts``),
+    split over ``threads`` threads (default: the cores available)."""
+    parts = parts_for(args[0].shape[0], threads)
+    run_in_parts(advance_batch_part, args, parts)
+    return parts

@@ -237,20 +237,12 @@ class KneeRuns:
         before = self.instants.copy()
         if skip is not None:
             self.codes[skip] = -1  # advance_batch leaves a run with a code alone
-        threads = numba.get_num_threads()
-        # never more threads than runs: idle ones would only wait at the loop's barrier
-        wanted = min(self.n, self.threads or threads)
-        if wanted != threads:
-            numba.set_num_threads(wanted)
-        try:
-            task.module.advance_batch(
-                self.instants, run.times, run.steps, run.dts, tableau.a, tableau.b, tableau.c,
-                self.x, self.p_live, self.models, self.references, self.gains,
-                self.controller_states, run.schedule_slots, self.schedule_values, self.noise,
-                run.quantum, self.history, run.delay, run.pressure_margin, self.measurements,
-                self.applied, self.codes, self.failed_times)
-        finally:
-            numba.set_num_threads(threads)
+        task.module.advance_batch(
+            self.instants, run.times, run.steps, run.dts, tableau.a, tableau.b, tableau.c,
+            self.x, self.p_live, self.models, self.references, self.gains,
+            self.controller_states, run.schedule_slots, self.schedule_values, self.noise,
+            run.quantum, self.history, run.delay, run.pressure_margin, self.measurements,
+            self.applied, self.codes, self.failed_times, threads=self.threads)
         failed = self.codes > 0
         error = self.references[self._rows, self.instants, 0] - self.x[:, knee.THETA]
         error_deg = knee.TRACKED_SCALE * error
@@ -395,7 +387,7 @@ class KneeTrackingVector(VectorEnv):
     num_envs : int
         N, the number of knees.
     threads : int, optional
-        Threads of the compiled step (default: all that numba has). Every step
+        Threads of the compiled step (default: the cores available). Every step
         synchronises them, so on a machine that other work keeps busy one thread
         can be the faster (``benchmarks/bench_envs.py`` shows both).
     **kwargs

@@ -48,7 +48,6 @@ import tempfile
 from pathlib import Path
 from xml.etree.ElementTree import Element, SubElement
 
-import numba
 import numpy as np
 from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Real
 from pythonfmu.builder import FmuBuilder
@@ -337,20 +336,15 @@ class KneeSlave(Fmi2Slave):
         openings_before = self.x[0, knee.VALVE:knee.VALVE_2 + 1].copy()
         codes, failed_times, applied = np.zeros(1, dtype=np.int64), np.zeros(1), np.zeros((1, 2))
         tableau = self.tableau
-        threads = numba.get_num_threads()
-        numba.set_num_threads(1)  # one run: other threads would only wait
-        try:
-            self.module.advance_batch(
-                np.zeros(1, dtype=np.int64), np.array([current_time, current_time + step_size]),
-                np.array([steps], dtype=np.int64), np.array([step_size / steps]), tableau.a,
-                tableau.b, tableau.c, self.x, self.p_live, self.p_live.copy(), np.zeros((1, 2, 3)),
-                self.gains, np.zeros((1, table.N_STATES)),
-                np.array([knee.EXTERNAL_TORQUE], dtype=np.int64), np.full((1, 2, 1), torque),
-                np.zeros((1, 0, knee.N_MEASUREMENTS)), np.zeros(knee.N_MEASUREMENTS),
-                np.zeros((1, 1, knee.N_INPUTS)), 0, self.margin,
-                np.zeros((1, knee.N_MEASUREMENTS)), applied, codes, failed_times)
-        finally:
-            numba.set_num_threads(threads)
+        self.module.advance_batch(
+            np.zeros(1, dtype=np.int64), np.array([current_time, current_time + step_size]),
+            np.array([steps], dtype=np.int64), np.array([step_size / steps]), tableau.a,
+            tableau.b, tableau.c, self.x, self.p_live, self.p_live.copy(), np.zeros((1, 2, 3)),
+            self.gains, np.zeros((1, table.N_STATES)),
+            np.array([knee.EXTERNAL_TORQUE], dtype=np.int64), np.full((1, 2, 1), torque),
+            np.zeros((1, 0, knee.N_MEASUREMENTS)), np.zeros(knee.N_MEASUREMENTS),
+            np.zeros((1, 1, knee.N_INPUTS)), 0, self.margin,
+            np.zeros((1, knee.N_MEASUREMENTS)), applied, codes, failed_times, threads=1)
         if codes[0]:
             self.failed = True
             self.log(f"t = {failed_times[0]:.9g} s: the model failed: "
