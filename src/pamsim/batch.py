@@ -159,6 +159,8 @@ def simulate_batch(plants, controllers, references, *, duration: float = DEFAULT
             shared.append(r.reference)
     reference_index = np.array([index_of[id(r.reference)] for r in runs], dtype=np.int64)
     reference_samples = np.stack(shared)
+    # read-only, as a single run's reference: the kernels then share run_loop's compiled code
+    reference_samples.flags.writeable = False
     widths = {r.gains.size for r in runs}
     gains = np.zeros((n, max(widths)))
     for i, r in enumerate(runs):

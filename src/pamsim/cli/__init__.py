@@ -275,6 +275,16 @@ def build_parser() -> argparse.ArgumentParser:
                           default="sine")
     defaults.set_defaults(func=_cmd_defaults)
 
+    warm = sub.add_parser("warm", help="compile the kernels of the default knee now (each "
+                          "compiles once per installed pamsim version and CPU)")
+    warm.add_argument("--controllers", nargs="+", metavar="KIND", default=None,
+                      help="controller kinds (default: pid, pid-velocity-ff, pid-feedforward, "
+                           "sliding-mode, adaptive)")
+    warm.add_argument("--methods", nargs="+", metavar="TABLEAU", default=None,
+                      help="Runge-Kutta tableaus (default: rk4 rk3)")
+    warm.add_argument("--flow-laws", nargs="+", metavar="LAW", default=None,
+                      help="valve flow laws (default: orifice)")
+    warm.set_defaults(func=_cmd_warm)
     bench = sub.add_parser("bench", help="time the compiled engine against solve_ivp, and a batch")
     bench.add_argument("--json", action="store_true",
                        help="print speedup_vs_reference, batch_runs_per_s, max_angle_diff_deg")
@@ -332,6 +342,18 @@ def build_parser() -> argparse.ArgumentParser:
     from pamsim.interop.fmu_cli import add_export_fmu_parser
     add_export_fmu_parser(sub)
     return parser
+
+
+def _cmd_warm(args) -> int:
+    from pamsim import warm as warming
+
+    print("pamsim warm: compiling (or loading from the kernel cache) the kernels of the "
+          "default knee; each compiles once per installed pamsim version and CPU")
+    seconds = warming.warm(args.controllers or warming.DEFAULT_CONTROLLERS,
+                           args.flow_laws or warming.DEFAULT_FLOW_LAWS,
+                           args.methods or warming.DEFAULT_METHODS)
+    print(f"pamsim warm: done in {seconds:.1f} s")
+    return 0
 
 
 def main(argv: list[str] | None = None) -> int:
