@@ -21,6 +21,7 @@ run: $(STAMP)
 
 test: $(STAMP)
 	$(BIN)/ruff check .
+	$(BIN)/pamsim warm
 	$(BIN)/python -m pytest -q
 
 docs: $(STAMP)

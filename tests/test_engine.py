@@ -249,3 +249,17 @@ def test_pid_derivative_on_measurement_ignores_reference_steps_and_is_filtered()
     outputs = [pid_update(1.0, 0.002 * k, state, g, ts) for k in range(1, 400)]  # ramp 2 rad/s
     assert outputs[-1] == pytest.approx(-0.5 * 2.0, rel=1e-6)  # -kd * slope
     assert abs(outputs[0]) < 0.5 * abs(outputs[-1])  # filtered: no full jump at once
+
+
+def test_warm_compiles_what_it_is_asked_for_and_refuses_unknown_parts():
+    from pamsim.engine.dispatch import _LOADED, kernel_key
+    from pamsim.warm import warm
+
+    lines = []
+    warm(controllers=("pid",), methods=("rk4",), entry_points=("simulate",), report=lines.append)
+    assert lines == [lines[0]] and lines[0].startswith("  orifice flow, rk4, pid: ")
+    assert kernel_key("knee", "rhs_into_orifice", "pid", TABLEAUS["rk4"]) in _LOADED
+    with pytest.raises(ValueError, match="unknown controller kind 'lqr'"):
+        warm(controllers=("lqr",), methods=("rk4",), entry_points=("simulate",))
+    with pytest.raises(ValueError, match="unknown entry points"):
+        warm(entry_points=("run_everything",))
