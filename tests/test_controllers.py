@@ -188,3 +188,25 @@ def test_check_refuses_stiffness_on_a_5_3_valve(tmp_path, capsys):
     path.write_text('[controller]\nkind = "stiffness"\n', encoding="utf-8")
     assert main(["check", str(path)]) == 2
     assert "3/3-pair" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("kind", ["pid-feedforward", "sliding-mode", "adaptive", "stiffness"])
+def test_a_model_based_controller_refuses_a_model_it_cannot_invert(kind, tmp_path, capsys):
+    """The inversion is written for the Tondu-Lopez law: another static law in the
+    controller's model is refused before any run, naming the controller and the law."""
+    from pamsim.cli import main
+
+    layout = '[plant.valve]\nlayout = "3/3-pair"\n' if kind == "stiffness" else ""
+    path = tmp_path / "s.toml"
+    path.write_text(f'[plant.muscle]\nstatic_law = "reynolds"\n{layout}'
+                    f'[controller]\nkind = "{kind}"\n[simulation]\nduration_s = 0.1\n',
+                    encoding="utf-8")
+    assert main(["check", str(path)]) != 0
+    err = capsys.readouterr().err
+    assert f"controller kind {kind!r} inverts the Tondu-Lopez static law" in err
+    assert "static_law = 'reynolds'" in err and "Traceback" not in err
+    # a generic controller takes the same plant
+    path.write_text(f'[plant.muscle]\nstatic_law = "reynolds"\n{layout}'
+                    '[controller]\nkind = "pid"\n[simulation]\nduration_s = 0.1\n',
+                    encoding="utf-8")
+    assert main(["check", str(path)]) == 0

@@ -67,7 +67,7 @@ from numba import njit
 from pydantic import model_validator
 
 from pamsim.controllers import sliding_mode
-from pamsim.controllers.inverse import measured_pressure_sum
+from pamsim.controllers.inverse import measured_pressure_sum, require_invertible
 from pamsim.controllers.sliding_mode import sliding_command
 from pamsim.params import Params, SampleRateOfTable, quantity, tables_start_from_defaults
 from pamsim.plants.knee import GRAVITY, SHANK_LENGTH
@@ -148,6 +148,7 @@ def update(t, reference, measurement, state, gains, model, command):
 def pack(params: AdaptiveParams, plant=None) -> np.ndarray:
     """The sliding mode's gains, then gamma, the largest payload [kg], the adaptation
     band [-] and the factor under saturation [-]."""
+    require_invertible(KIND, plant)
     return np.append(sliding_mode.pack(params.sliding),
                      [params.adaptation_rate, params.max_payload_kg, params.adaptation_band,
                       params.saturated_adaptation_scale])

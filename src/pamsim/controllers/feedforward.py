@@ -30,6 +30,7 @@ from pamsim.controllers.inverse import (
     feedforward,
     five_three_command,
     measured_pressure_sum,
+    require_invertible,
     write_commands,
 )
 from pamsim.controllers.pid import N_GAINS, PID, SAMPLE_PERIOD, U_MAX, U_MIN, pid_update
@@ -107,6 +108,7 @@ def update(t, reference, measurement, state, gains, model, command):
 
 def pack(params: FeedforwardParams, plant=None) -> np.ndarray:
     """The PID's gains, then the feedforward's weight and the pressure gain [1/Pa x Pa]."""
+    require_invertible(KIND, plant)
     return np.append(PID(params.pid).packed_gains(),
                      [params.feedforward_weight, params.pressure_gain_per_bar,
                       2.0 * math.pi * params.force_bandwidth_hz])

@@ -59,6 +59,38 @@ from pamsim.plants.knee import (
     VOLUME_SCALE,
     muscle_flows,
 )
+from pamsim.plants.muscle import MUSCLE, STATIC_LAW, TONDU_LOPEZ
+
+
+def model_problem(kind: str, model) -> str | None:
+    """Why the controller kind ``kind`` cannot invert its model ``model`` (a packed knee),
+    or None when it can.
+
+    The inversion below is written for the Tondu-Lopez law (paper Eq. 2), the force
+    proportional to the gauge pressure, ``f = pi r0^2 p [a (1 - k eps)^2 - b]``; with
+    another static law in the model its feedforward would assume a force the muscles
+    do not give, so such a model is refused rather than inverted wrongly.
+    """
+    if model is None:
+        return None
+    slot = MUSCLE.slots[STATIC_LAW]
+    for base, muscle in ((FLEXOR, "flexor"), (EXTENSOR, "extensor")):
+        law = model[base + STATIC_LAW]
+        if law != TONDU_LOPEZ:
+            name = slot.choices[int(law)]
+            return (f"controller kind {kind!r} inverts the Tondu-Lopez static law (paper "
+                    f"Eq. 2), but its model's {muscle} muscle has static_law = {name!r}: set "
+                    f"plant.muscle.static_law = 'tondu-lopez' (or [model] for the controller's "
+                    f"model), or choose a controller without a force model (pid, "
+                    f"pid-velocity-ff)")
+    return None
+
+
+def require_invertible(kind: str, model) -> None:
+    """:func:`model_problem` as a ValueError (what ``pack`` of a model-based kind raises)."""
+    problem = model_problem(kind, model)
+    if problem is not None:
+        raise ValueError(problem)
 
 
 @njit(cache=True, error_model="numpy")

@@ -34,6 +34,7 @@ from pamsim.controllers.inverse import (
     feedforward,
     five_three_command,
     measured_pressure_sum,
+    require_invertible,
     write_commands,
 )
 from pamsim.params import Params, SampleRate, quantity
@@ -103,6 +104,7 @@ def update(t, reference, measurement, state, gains, model, command):
 
 def pack(params: SlidingModeParams, plant=None) -> np.ndarray:
     """``[lambda, k, phi, k_i, force rate [1/s], Ts]``."""
+    require_invertible(KIND, plant)
     return np.array([params.surface_slope_per_s, params.switching_gain,
                      params.boundary_layer_rad_s, params.integral_gain_per_s,
                      2.0 * math.pi * params.force_bandwidth_hz, params.sample_period])

@@ -40,6 +40,7 @@ from pamsim.controllers.inverse import (
     force_difference,
     needed_flows,
     openings_for_flows,
+    require_invertible,
     write_commands,
 )
 from pamsim.params import Params, SampleRate, quantity
@@ -132,6 +133,7 @@ def update(t, reference, measurement, state, gains, model, command):
 
 def pack(params: StiffnessParams, plant) -> np.ndarray:
     """``[K, pressure loop rate [1/s], Ts]``; the plant must have two 3/3 valves."""
+    require_invertible(KIND, plant)
     if plant is not None and plant[VALVE_LAYOUT] != THREE_THREE_PAIR:
         raise ValueError("controller kind 'stiffness' needs plant.valve.layout = '3/3-pair' "
                          "(one valve per muscle sets the pressure sum); a 5/3 valve cannot")
