@@ -1,6 +1,7 @@
 """The result of a simulation: named signals with units, metrics, table and plot."""
 from __future__ import annotations
 
+import importlib
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
@@ -9,20 +10,21 @@ import numpy as np
 
 from pamsim.io import atomic_write
 from pamsim.metrics import TrackingMetrics, tracking_metrics
-from pamsim.plants.knee import (
-    OUTPUT_NAMES,
-    OUTPUT_UNITS,
-    STATE_NAMES,
-    STATE_UNITS,
-    THREE_THREE_PAIR,
-    VALVE_LAYOUT,
-    outputs_along,
-)
+from pamsim.plants import knee
+from pamsim.plants.spec import PlantSpec
 
-_EXTRA_UNITS = {"time": "s", "command": "-", "command_extensor": "-", "reference": "rad",
-                "error": "rad"}
-UNITS = {**_EXTRA_UNITS, **dict(zip(STATE_NAMES, STATE_UNITS)),
-         **dict(zip(OUTPUT_NAMES, OUTPUT_UNITS))}
+
+def signal_units(spec: PlantSpec) -> dict[str, str]:
+    """SI unit of every signal of a result of a ``spec`` plant, by name."""
+    tracked = spec.tracked[0]
+    unit = spec.states[tracked.state].unit
+    return {"time": "s", **{c.name: c.unit for c in spec.commands}, "reference": unit,
+            "error": unit, **dict(zip(spec.state_names, spec.state_units)),
+            **dict(zip(spec.output_names, spec.output_units))}
+
+
+#: The knee's signals' units (see :func:`signal_units` for any plant).
+UNITS = signal_units(knee.SPEC)
 
 
 @dataclass(frozen=True, eq=False)
@@ -47,6 +49,11 @@ class SimulationResult:
     params: np.ndarray
     engine: str
     stats: dict = field(default_factory=dict)
+    spec: PlantSpec = knee.SPEC  # what the plant's vectors hold
+
+    @cached_property
+    def _plant(self):
+        return importlib.import_module(self.spec.module)
 
     @property
     def command(self) -> np.ndarray:
@@ -56,7 +63,7 @@ class SimulationResult:
     @property
     def two_valves(self) -> bool:
         """True for the 3/3 pair (two commands)."""
-        return self.params[VALVE_LAYOUT] == THREE_THREE_PAIR
+        return self._plant.n_commands(self.params) == 2
 
     def __repr__(self) -> str:
         """One line: engine, method, samples, time span and, in closed loop, the NRMSE."""
@@ -76,46 +83,51 @@ class SimulationResult:
     @cached_property
     def outputs(self) -> np.ndarray:
         """Plant outputs at every sample, shape (n, len(OUTPUT_NAMES))."""
-        return outputs_along(self.states, self.commands, self.params)
+        return self._plant.outputs_along(self.states, self.commands, self.params)
+
+    @property
+    def _commands(self) -> tuple[str, ...]:
+        return tuple(c.name for c in self.spec.commands[:self._plant.n_commands(self.params)])
 
     @property
     def names(self) -> tuple[str, ...]:
         """Every signal name (an open-loop run has no ``reference`` and ``error``)."""
         tracking = ("reference", "error") if self.reference is not None else ()
-        commands = ("command", "command_extensor") if self.two_valves else ("command",)
-        return ("time",) + STATE_NAMES + commands + tracking + OUTPUT_NAMES
+        return (("time",) + self.spec.state_names + self._commands + tracking
+                + self.spec.output_names)
 
     def __getitem__(self, name: str) -> np.ndarray:
+        spec = self.spec
         if name == "time":
             return self.time
-        if name in STATE_NAMES:
-            return self.states[:, STATE_NAMES.index(name)]
-        if name == "command":
-            return self.command
-        if name == "command_extensor" and self.two_valves:
-            return self.commands[:, 1]
+        if name in spec.state_names:
+            return self.states[:, spec.state_index(name)]
+        if name in self._commands:
+            return self.commands[:, self._commands.index(name)]
         if name in ("reference", "error") and self.reference is not None:
-            return self.reference if name == "reference" else self.reference - self.states[:, 0]
-        if name in OUTPUT_NAMES:
-            return self.outputs[:, OUTPUT_NAMES.index(name)]
+            tracked = self.states[:, spec.tracked[0].state]
+            return self.reference if name == "reference" else self.reference - tracked
+        if name in spec.output_names:
+            return self.outputs[:, spec.output_names.index(name)]
         raise KeyError(f"no signal {name!r}; signals are {', '.join(self.names)}")
 
     def unit(self, name: str) -> str:
         """SI unit of a signal."""
         self[name]  # raise a clear KeyError for an unknown name
-        return UNITS[name]
+        return signal_units(self.spec)[name]
 
     def metrics(self) -> TrackingMetrics:
         """RMSE, maximum absolute error [deg] and NRMSE [%] over the whole run."""
         if self.reference is None:
             raise ValueError("an open-loop run has no reference to score against")
-        return tracking_metrics(self.reference, self["theta"])
+        return tracking_metrics(self.reference, self[self.spec.tracked[0].name])
 
     def to_pandas(self):
         """A DataFrame with one column per signal, named ``<signal>_<unit>``."""
         import pandas as pd
 
-        return pd.DataFrame({column_name(n, UNITS[n]): self[n] for n in self.names})
+        units = signal_units(self.spec)
+        return pd.DataFrame({column_name(n, units[n]): self[n] for n in self.names})
 
     def to_csv(self, path) -> Path:
         """Write the signals to CSV (SI, unit in each column name), atomically."""

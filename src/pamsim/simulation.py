@@ -292,19 +292,20 @@ def run_prepared(run: PreparedRun, method: str | ButcherTableau = "rk4", *,
     started = _time.perf_counter()
     gains, controller_state = run.gains, run.controller_state.copy()
     plant = plant_module(run.plant)
+    spec = plant.SPEC
     if engine == "compiled":
         tableau = resolve_method(method)
         module = kernel(run.plant, run.rhs, run.controller, tableau)
-        states = np.empty((m + 1, plant.N_STATES))
-        commands = np.empty((m + 1, plant.N_INPUTS))
+        states = np.empty((m + 1, spec.n_states))
+        commands = np.empty((m + 1, spec.n_commands))
         code, steps, t_end = module.run_loop(
             run.x0, run.p, run.model, run.times, run.steps, run.dts, tableau.a, tableau.b,
             tableau.c, run.reference, gains, controller_state, run.schedule_slots,
             run.schedule_values, run.noise, run.quantum, run.delay, run.pressure_margin, states,
             commands)
         if code:
-            raise SimulationError(plant.FAILURES[code], t_end,
-                                  dict(zip(plant.STATE_NAMES, states[-1])))
+            raise SimulationError(spec.failures[code], t_end,
+                                  dict(zip(spec.state_names, states[-1])))
         stats = {"method": tableau.name, "time_step_s": float(run.dts.max()) if m else 0.0,
                  "steps": int(steps), "rhs_evaluations": int(steps) * tableau.stages}
     elif engine == "reference":
@@ -315,14 +316,14 @@ def run_prepared(run: PreparedRun, method: str | ButcherTableau = "rk4", *,
             run.delay, method=ivp_method, rtol=rtol, atol=atol,
             pressure_margin=run.pressure_margin)
         if code:
-            raise SimulationError(plant.FAILURES[code], t_fail,
-                                  dict(zip(plant.STATE_NAMES, x_fail)))
+            raise SimulationError(spec.failures[code], t_fail,
+                                  dict(zip(spec.state_names, x_fail)))
         stats = {"method": ivp_method, "rtol": rtol, "rhs_evaluations": nfev}
     else:
         raise ValueError(f"engine must be 'compiled' or 'reference'; got {engine!r}")
     stats["wall_time_s"] = _time.perf_counter() - started
     reference = np.ascontiguousarray(run.reference[:, 0]) if closed_loop else None
-    return SimulationResult(run.times, states, commands, reference, run.p, engine, stats)
+    return SimulationResult(run.times, states, commands, reference, run.p, engine, stats, spec)
 
 
 def simulate(plant: KneeParams, controller: PIDParams, reference, *, duration: float = DEFAULT_DURATION_S,

@@ -103,8 +103,9 @@ def render_stepper(tableau: ButcherTableau, rhs: str = "rhs_into") -> str:
 
 def plant_bindings(plant: str, rhs: str) -> str:
     """Imports of a plant module's protocol, its right-hand side bound as ``rhs_into``."""
-    return (f"from pamsim.plants.{plant} import (N_INPUTS, N_MEASUREMENTS, N_STATES, TRACKED,\n"
-            f"    TRACKED_SCALE, check_state, constrain, measure_into, {rhs} as rhs_into)\n")
+    return (f"from pamsim.plants.{plant} import (N_INPUTS, N_MEASUREMENTS, N_REFERENCE,\n"
+            f"    N_STATES, TRACKED_SCALES, TRACKED_STATES, check_state, constrain, inputs_of,\n"
+            f"    measure_into, {rhs} as rhs_into)\n")
 
 
 def render_step(plant: str, rhs: str, tableau: ButcherTableau | None) -> str:

@@ -38,11 +38,13 @@ from pamsim.engine.stepper import rk_step as step
 from pamsim.plants.knee import (
     N_INPUTS,
     N_MEASUREMENTS,
+    N_REFERENCE,
     N_STATES,
-    TRACKED,
-    TRACKED_SCALE,
+    TRACKED_SCALES,
+    TRACKED_STATES,
     check_state,
     constrain,
+    inputs_of,
     measure_into,
 )
 
@@ -58,7 +60,7 @@ def control_instant(i, t, x, p_live, model, reference, gains, controller_state, 
     ``p_live`` (the true plant) is updated in place by the schedules; the
     controller's output is written into ``command``, and the command the valve
     receives (``delay`` instants later) into ``applied``. ``history`` (delay + 1,
-    N_INPUTS) holds the commands in flight. ``row`` (3,) receives the reference
+    N_INPUTS) holds the commands in flight. ``row`` (N_REFERENCE,) receives the reference
     sample ``reference[i]`` the controller reads: a copy, since a view of the
     reference (shared by the runs of a batch) would touch its reference count,
     from every thread, at every instant.
@@ -73,7 +75,7 @@ def control_instant(i, t, x, p_live, model, reference, gains, controller_state, 
         q = quantum[k]
         if q > 0.0:
             measurement[k] = q * math.floor(measurement[k] / q + 0.5)
-    for k in range(3):
+    for k in range(N_REFERENCE):
         row[k] = reference[i, k]
     controller_update(t, row, measurement, controller_state, gains, model, command)
     if delay == 0:
@@ -147,7 +149,7 @@ def run_loop(x0, p, model, times, steps, dts, a, b, c, reference, gains, control
     command = np.zeros(N_INPUTS)
     history = np.zeros((delay + 1, N_INPUTS))
     applied = np.empty(N_INPUTS)
-    row = np.empty(3)
+    row = np.empty(N_REFERENCE)
     # element by element, here and below: a slice would be a view to count references of,
     # and a slice assignment compiles numba's shape-mismatch message (seconds of compile)
     for k in range(n):
@@ -159,7 +161,7 @@ def run_loop(x0, p, model, times, steps, dts, a, b, c, reference, gains, control
                         measurement, command, applied, row)
         for k in range(N_INPUTS):
             commands[i, k] = applied[k]
-        u = (applied[0], applied[1])  # by value: registers, not memory
+        u = inputs_of(applied)  # by value (a tuple): registers, not memory
         dt = dts[i]
         t0 = times[i]
         for j in range(steps[i]):
@@ -185,27 +187,42 @@ def run_loop(x0, p, model, times, steps, dts, a, b, c, reference, gains, control
 
 @njit(cache=True, error_model="numpy")
 def tracking_metrics_into(reference, states, code, out):
-    """RMSE, maximum absolute error and NRMSE [%] of the tracked state into ``out``.
+    """RMSE, maximum absolute error and NRMSE [%] of the tracked coordinates into ``out``.
 
-    RMSE and the maximum error are in the plant's display unit (``TRACKED_SCALE``
-    times SI: degrees for the knee). NaN for a failed run (``code != 0``), and NRMSE
-    NaN for a constant reference; callers report both explicitly.
+    Each tracked coordinate (``TRACKED_STATES``, whose values are the reference
+    columns 0, 3, ...) is scored over every instant, its RMSE and maximum error in
+    the plant's display unit (``TRACKED_SCALES`` times SI: degrees for the knee).
+    With one coordinate (the knee) ``out`` holds its metrics, Table II's; with more,
+    their aggregate: the root mean square of the RMSEs, the largest maximum error and
+    the mean NRMSE. NaN for a failed run (``code != 0``), and NRMSE NaN for a constant
+    reference; callers report both explicitly.
     """
     if code != 0:
         out[:] = np.nan
         return
     m = reference.shape[0]
-    total, worst = 0.0, 0.0
-    low, high = reference[0, 0], reference[0, 0]
-    for i in range(m):
-        error = reference[i, 0] - states[i, TRACKED]
-        total += error * error
-        worst = max(worst, abs(error))
-        low, high = min(low, reference[i, 0]), max(high, reference[i, 0])
-    rms = math.sqrt(total / m)
-    out[0] = TRACKED_SCALE * rms
-    out[1] = TRACKED_SCALE * worst
-    out[2] = 100.0 * rms / (high - low) if high > low else np.nan
+    n_tracked = len(TRACKED_STATES)
+    squares, largest, nrmse_sum = 0.0, 0.0, 0.0
+    for c in range(n_tracked):
+        state, scale, column = TRACKED_STATES[c], TRACKED_SCALES[c], 3 * c
+        total, worst = 0.0, 0.0
+        low, high = reference[0, column], reference[0, column]
+        for i in range(m):
+            error = reference[i, column] - states[i, state]
+            total += error * error
+            worst = max(worst, abs(error))
+            low, high = min(low, reference[i, column]), max(high, reference[i, column])
+        rms = math.sqrt(total / m)
+        nrmse = 100.0 * rms / (high - low) if high > low else np.nan
+        if n_tracked == 1:
+            out[0], out[1], out[2] = scale * rms, scale * worst, nrmse
+            return
+        squares += (scale * rms) ** 2
+        largest = max(largest, scale * worst)
+        nrmse_sum += nrmse
+    out[0] = math.sqrt(squares / n_tracked)
+    out[1] = largest
+    out[2] = nrmse_sum / n_tracked
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
@@ -278,17 +295,18 @@ def advance_batch_part(part, parts, instants, times, steps, dts, a, b, c, x, p_l
     x_new = np.empty(n)
     measurement = np.empty(N_MEASUREMENTS)
     command = np.zeros(N_INPUTS)
-    row = np.empty(3)
+    row = np.empty(N_REFERENCE)
     for r in range(part, runs, parts):
         if codes[r] != 0:
             continue
         i = instants[r]
-        xr, pr, u = x[r], p_live[r], applied[r]
+        xr, pr, given = x[r], p_live[r], applied[r]
         for k in range(N_INPUTS):
             command[k] = 0.0
         control_instant(i, times[i], xr, pr, models[r], references[r], gains[r],
                         controller_states[r], schedule_slots, schedule_values[r], noise[r],
-                        quantum, history[r], delay, measurement, command, u, row)
+                        quantum, history[r], delay, measurement, command, given, row)
+        u = inputs_of(given)
         dt = dts[i]
         t0 = times[i]
         code = 0

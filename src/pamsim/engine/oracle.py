@@ -46,7 +46,7 @@ def run_oracle(kernel, plant, x0, p, model, times, reference, gains, controller_
     p_live = p.copy()
     measurement = np.empty(plant.N_MEASUREMENTS)
     command = np.zeros(plant.N_INPUTS)
-    row = np.empty(3)
+    row = np.empty(plant.N_REFERENCE)
     history = np.zeros((delay + 1, plant.N_INPUTS))
     states[0] = x
     dx = np.empty(plant.N_STATES)
@@ -61,7 +61,7 @@ def run_oracle(kernel, plant, x0, p, model, times, reference, gains, controller_
         kernel.control_instant(i, times[i], x, p_live, model, reference, gains,
                                controller_state, schedule_slots, schedule_values, noise, quantum,
                                history, delay, measurement, command, commands[i], row)
-        u = (float(commands[i, 0]), float(commands[i, 1]))
+        u = tuple(float(v) for v in plant.inputs_of(commands[i]))
 
         def fun(t, y, u=u):
             plant.rhs_into(t, y, u, p_live, dx)

@@ -53,6 +53,7 @@ from pamsim.plants import muscle as muscle_block
 from pamsim.plants.layout import Layout
 from pamsim.plants.muscle import static_force as muscle_static_force
 from pamsim.plants.muscle import tondu_lopez_static_force
+from pamsim.plants.spec import PlantSpec, Tracked, signals
 
 KIND = "knee"
 STATE_NAMES = ("theta", "omega", "p_flexor", "p_extensor", "air_in_flexor", "air_in_extensor",
@@ -498,6 +499,34 @@ FAILURES = {
     3: "a muscle was stretched beyond its rest length (contraction < 0), where its force law "
        "does not hold",
 }
+
+
+#: The tracked states (the loop's metrics), their factors to display units, and the
+#: reference columns the loop passes the controller (value, rate, acceleration of each).
+TRACKED_STATES = (THETA,)
+TRACKED_SCALES = (TRACKED_SCALE,)
+N_REFERENCE = 3 * len(TRACKED_STATES)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def inputs_of(applied):
+    """The plant's input ``u`` from the array of applied commands: a tuple, passed by value
+    so that the compiled step keeps it in registers."""
+    return (applied[0], applied[1])
+
+
+#: What the knee's vectors hold (:class:`pamsim.plants.spec.PlantSpec`).
+SPEC = PlantSpec(
+    kind=KIND, module=__name__,
+    states=signals(STATE_NAMES, STATE_UNITS),
+    commands=signals(("command", "command_extensor"), ("-", "-"), (
+        "the 5/3 valve's command, or the flexor's 3/3 valve's",
+        "the extensor's 3/3 valve's command (unused with a 5/3 valve)")),
+    measurements=signals(MEASUREMENT_NAMES, MEASUREMENT_UNITS),
+    tracked=(Tracked("theta", THETA, TRACKED_UNIT, TRACKED_SCALE, (0, 1, 2)),),
+    outputs=signals(OUTPUT_NAMES, OUTPUT_UNITS),
+    failures=FAILURES, layout=LAYOUT,
+    description="the paper's knee: two antagonistic muscles on a pulley")
 
 
 def static_force_gain(plant: KneeParams, theta: float,

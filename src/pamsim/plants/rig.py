@@ -74,6 +74,7 @@ from pamsim.plants.muscle import (
     muscle_volume_rate,
     static_force,
 )
+from pamsim.plants.spec import PlantSpec, Tracked, signals
 
 KIND = "rig"
 #: Elements of the Maxwell-slip hysteresis (a compile-time constant of the state vector).
@@ -460,3 +461,29 @@ FAILURES = {
     4: "the load rose to the muscle's anchor (contraction >= 1): a slack muscle cannot stop a "
        "flung load; more friction or a lighter drive",
 }
+
+#: The tracked states (the loop's metrics), their factors to display units, and the
+#: reference columns the loop passes the controller (value, rate, acceleration of each).
+TRACKED_STATES = (EPS,)
+TRACKED_SCALES = (TRACKED_SCALE,)
+N_REFERENCE = 3 * len(TRACKED_STATES)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def inputs_of(applied):
+    """The plant's input ``u`` from the array of applied commands: a tuple, passed by value
+    so that the compiled step keeps it in registers."""
+    return (applied[0], applied[1])
+
+
+#: What the rig's vectors hold (:class:`pamsim.plants.spec.PlantSpec`).
+SPEC = PlantSpec(
+    kind=KIND, module=__name__,
+    states=signals(STATE_NAMES, STATE_UNITS),
+    commands=signals(("command", "command_unused"), ("-", "-"), (
+        "the valve's command, or the regulator's set point over its range", "unused")),
+    measurements=signals(MEASUREMENT_NAMES, MEASUREMENT_UNITS),
+    tracked=(Tracked("eps", EPS, TRACKED_UNIT, TRACKED_SCALE, (0, 1, 2)),),
+    outputs=signals(OUTPUT_NAMES, OUTPUT_UNITS),
+    failures=FAILURES, layout=LAYOUT,
+    description="one muscle lifting a load, driven by a valve or a pressure regulator")
