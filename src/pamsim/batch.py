@@ -21,10 +21,10 @@ from pamsim.params import (
     DEFAULT_DURATION_S,
     DEFAULT_PRESSURE_MARGIN,
     DEFAULT_TIME_STEP_S,
+    KneeParams,
     StartParams,
 )
-from pamsim.plants.knee import FAILURES, N_INPUTS, N_STATES
-from pamsim.simulation import prepare_closed_loop, resolve_method
+from pamsim.simulation import plant_module, prepare_closed_loop, resolve_method
 
 METRIC_NAMES = ("rmse_deg", "mae_deg", "nrmse_pct")
 
@@ -136,16 +136,21 @@ def simulate_batch(plants, controllers, references, *, duration: float = DEFAULT
     cache: dict = {}
     for i in range(n):
         st = starts[i]
+        knee_start = isinstance(plants[i], KneeParams)  # another plant starts by its module
         try:
             run = prepare_closed_loop(
                 plants[i], controllers[i], references[i], duration=duration, time_step=time_step,
                 start_angle=None if st.angle_deg is None else math.radians(st.angle_deg),
-                mean_gauge_pressure=st.mean_gauge_pressure(plants[i]), model=models[i],
-                disturbances=disturbances[i], pressure_margin=pressure_margin, cache=cache)
+                mean_gauge_pressure=st.mean_gauge_pressure(plants[i]) if knee_start else None,
+                model=models[i], disturbances=disturbances[i], pressure_margin=pressure_margin,
+                cache=cache)
         except ValueError as error:
             raise ValueError(f"run {i}: {error}") from None
         runs.append(run)
     first = runs[0]
+    if len({run.plant for run in runs}) != 1:
+        raise ValueError("all plants of a batch must be of one kind")
+    spec = plant_module(first.plant).SPEC
     laws = {run.rhs for run in runs}
     m = first.times.size - 1
     x0 = np.stack([r.x0 for r in runs])
@@ -174,8 +179,9 @@ def simulate_batch(plants, controllers, references, *, duration: float = DEFAULT
     schedule_values = np.stack([r.schedule_values for r in runs])
     noise = np.stack([r.noise for r in runs])
 
-    keep_states = np.empty((n, m + 1, N_STATES) if trajectories else (1, 1, N_STATES))
-    keep_commands = np.empty((n, m + 1, N_INPUTS) if trajectories else (1, 1, N_INPUTS))
+    n_states, n_inputs = spec.n_states, spec.n_commands
+    keep_states = np.empty((n, m + 1, n_states) if trajectories else (1, 1, n_states))
+    keep_commands = np.empty((n, m + 1, n_inputs) if trajectories else (1, 1, n_inputs))
     metrics = np.empty((n, 3))
     codes = np.zeros(n, dtype=np.int64)
     failed_times = np.zeros(n)
@@ -193,7 +199,7 @@ def simulate_batch(plants, controllers, references, *, duration: float = DEFAULT
     wall = _time.perf_counter() - started
     failed = codes != 0
     messages = [f"run {i}: failed at t = {failed_times[i]:.6g} s: "
-                f"{FAILURES[int(codes[i])]}" for i in np.flatnonzero(failed)]
+                f"{spec.failures[int(codes[i])]}" for i in np.flatnonzero(failed)]
     return BatchResult(metrics, failed, messages, first.times,
                        keep_states if trajectories else None, wall, used,
                        keep_commands if trajectories else None)

@@ -27,6 +27,17 @@ def signal_units(spec: PlantSpec) -> dict[str, str]:
 UNITS = signal_units(knee.SPEC)
 
 
+@dataclass(frozen=True)
+class CoordinateMetrics:
+    """Table II's metrics of a tracked coordinate in its display unit (``unit``): RMSE,
+    maximum absolute error and NRMSE [%] (None for a constant reference)."""
+
+    rmse: float
+    max_abs_error: float
+    nrmse_pct: float | None
+    unit: str
+
+
 @dataclass(frozen=True, eq=False)
 class SimulationResult:
     """A closed-loop run sampled at the control instants.
@@ -116,11 +127,22 @@ class SimulationResult:
         self[name]  # raise a clear KeyError for an unknown name
         return signal_units(self.spec)[name]
 
-    def metrics(self) -> TrackingMetrics:
-        """RMSE, maximum absolute error [deg] and NRMSE [%] over the whole run."""
+    def metrics(self) -> TrackingMetrics | CoordinateMetrics:
+        """RMSE, maximum absolute error [deg] and NRMSE [%] over the whole run (for a
+        plant other than the knee, a :class:`CoordinateMetrics` in its tracked
+        coordinate's display unit)."""
         if self.reference is None:
             raise ValueError("an open-loop run has no reference to score against")
-        return tracking_metrics(self.reference, self[self.spec.tracked[0].name])
+        tracked = self.spec.tracked[0]
+        if self.spec is knee.SPEC:
+            return tracking_metrics(self.reference, self[tracked.name])
+        reference = tracked.display_scale * np.asarray(self.reference, dtype=np.float64)
+        error = reference - tracked.display_scale * self[tracked.name]
+        span = float(np.max(reference) - np.min(reference))
+        rmse = float(np.sqrt(np.mean(error ** 2)))
+        return CoordinateMetrics(rmse, float(np.max(np.abs(error))),
+                                 100.0 * rmse / span if span > 0.0 else None,
+                                 tracked.display_unit)
 
     def to_pandas(self):
         """A DataFrame with one column per signal, named ``<signal>_<unit>``."""

@@ -18,6 +18,7 @@ import numpy as np
 
 from pamsim.controllers import CONTROLLERS
 from pamsim.engine import oracle
+from pamsim.engine.codegen import module_path
 from pamsim.engine.dispatch import kernel
 from pamsim.engine.tableau import TABLEAUS, ButcherTableau
 from pamsim.laws.joint import gravity_torque
@@ -193,20 +194,60 @@ class PreparedRun:
 
     @property
     def rhs(self) -> str:
-        """The plant's right-hand side specialised to the packed flow law."""
+        """The plant's right-hand side specialised to the packed flow law (a plant without
+        variants: its ``rhs_into``)."""
         module = plant_module(self.plant)
+        if not hasattr(module, "RHS_BY_LAW"):
+            return "rhs_into"
         return module.RHS_BY_LAW[module.flow_law_name(self.p)]
 
 
 def plant_module(name: str):
-    """The plant module ``pamsim.plants.<name>`` (``"knee"``, ``"rig"``)."""
-    return importlib.import_module(f"pamsim.plants.{name}")
+    """The plant module ``pamsim.plants.<name>`` (``"knee"``, ``"rig"``), or the module of
+    that import path (a user's plant)."""
+    return importlib.import_module(module_path(name, "pamsim.plants"))
 
 
-def no_disturbances(m: int):
+def _short(module_name: str, package: str) -> str:
+    """A module's name as the engine names it: short for pamsim's own, else its path."""
+    prefix = package + "."
+    return module_name[len(prefix):] if module_name.startswith(prefix) else module_name
+
+
+def plant_module_of(plant):
+    """The compiled module of a plant parameter set: the knee's for a
+    :class:`~pamsim.params.KneeParams`; for any other, the module its class names in
+    ``PLANT_MODULE`` (a user's plant: see the docs' "Write your own plant and
+    controller")."""
+    if isinstance(plant, KneeParams):
+        return knee
+    name = getattr(type(plant), "PLANT_MODULE", None)
+    if not isinstance(name, str):
+        raise TypeError(f"{type(plant).__name__} is not a plant's parameter set: a plant of "
+                        "your own names its compiled module in the class attribute "
+                        "PLANT_MODULE")
+    return importlib.import_module(name)
+
+
+def controller_module_of(controller):
+    """The module of a controller parameter set: pamsim's kind
+    (:data:`pamsim.controllers.CONTROLLERS`), or the module its class names in
+    ``CONTROLLER_MODULE`` (a user's controller)."""
+    kind = getattr(controller, "kind", None)
+    if kind in CONTROLLERS:
+        return CONTROLLERS[kind]
+    name = getattr(type(controller), "CONTROLLER_MODULE", None)
+    if isinstance(name, str):
+        return importlib.import_module(name)
+    raise ValueError(f"unknown controller kind {kind!r}; pamsim's kinds are "
+                     f"{sorted(CONTROLLERS)}, and a controller of your own names its module "
+                     "in the class attribute CONTROLLER_MODULE")
+
+
+def no_disturbances(m: int, n_measurements: int = knee.N_MEASUREMENTS):
     """The loop's disturbance arrays for an undisturbed run of ``m`` intervals."""
     return (np.zeros(0, dtype=np.int64), np.zeros((m + 1, 0)),
-            np.zeros((0, knee.N_MEASUREMENTS)), np.zeros(knee.N_MEASUREMENTS), 0)
+            np.zeros((0, n_measurements)), np.zeros(n_measurements), 0)
 
 
 @functools.lru_cache(maxsize=32)
@@ -249,7 +290,13 @@ def prepare_closed_loop(plant: KneeParams, controller, reference, *, duration: f
             cache[key] = make()
         return cache[key]
 
-    module = CONTROLLERS[controller.kind]
+    plant_mod = plant_module_of(plant)
+    if plant_mod is not knee:
+        return _prepare_other_plant(plant_mod, plant, controller, reference, duration=duration,
+                                    time_step=time_step, start=start_angle, model=model,
+                                    mean_gauge_pressure=mean_gauge_pressure,
+                                    disturbances=disturbances, pressure_margin=pressure_margin)
+    module = controller_module_of(controller)
     control_period = controller.sample_period
     n_control = whole_ratio(duration, control_period, "duration / control period")
     steps_per_control = whole_ratio(control_period, time_step, "control period / time_step")
@@ -280,8 +327,48 @@ def prepare_closed_loop(plant: KneeParams, controller, reference, *, duration: f
                                np.full(n_control, float(time_step))))
     return PreparedRun(x0, p, model_p, times, steps, dts, rows, module.pack(controller, model_p),
                        module.initial_state(controller, rows[0], measurement, model_p),
-                       module.__name__.rsplit(".", 1)[-1], slots, values, noise, quantum, int(delay),
-                       float(pressure_margin))
+                       _short(module.__name__, "pamsim.controllers"), slots, values, noise,
+                       quantum, int(delay), float(pressure_margin))
+
+
+def _prepare_other_plant(plant_mod, plant, controller, reference, *, duration, time_step, start,
+                         model, mean_gauge_pressure, disturbances,
+                         pressure_margin) -> PreparedRun:
+    """:func:`prepare_closed_loop` for a plant other than the knee: its module packs it
+    (``pack``) and gives its start state (``start_state(plant, p, value)``, at rest at the
+    tracked coordinate's ``value`` [SI]); disturbances are the knee's, so none here."""
+    spec = plant_mod.SPEC
+    if disturbances is not None or mean_gauge_pressure is not None:
+        raise ValueError(f"plant {spec.kind!r}: disturbances and a start pressure are defined "
+                         "for the knee; this plant takes neither")
+    module = controller_module_of(controller)
+    control_period = controller.sample_period
+    n_control = whole_ratio(duration, control_period, "duration / control period")
+    steps_per_control = whole_ratio(control_period, time_step, "control period / time_step")
+    times = np.arange(n_control + 1) * control_period
+    rows = _reference_rows(reference, times, n_control, control_period)
+    if rows.shape[1] != spec.n_reference_columns:
+        raise ValueError(f"plant {spec.kind!r} tracks {len(spec.tracked)} coordinates "
+                         f"({spec.n_reference_columns} reference columns); the reference "
+                         f"gives {rows.shape[1]}")
+    p = plant_mod.pack(plant)
+    model_p = p if model is None else plant_mod.pack(model)
+    x0 = np.asarray(plant_mod.start_state(plant, p, float(rows[0, 0]) if start is None
+                                          else float(start)), dtype=np.float64)
+    if x0.shape != (spec.n_states,):
+        raise ValueError(f"plant {spec.kind!r}: start_state gave shape {x0.shape}, not "
+                         f"({spec.n_states},)")
+    measurement = np.empty(spec.n_measurements)
+    plant_mod.measure_into(x0, p, measurement)
+    slots, values, noise, quantum, delay = no_disturbances(n_control, spec.n_measurements)
+    return PreparedRun(x0, p, model_p, times, np.full(n_control, steps_per_control,
+                                                      dtype=np.int64),
+                       np.full(n_control, float(time_step)), rows,
+                       module.pack(controller, model_p),
+                       module.initial_state(controller, rows[0], measurement, model_p),
+                       _short(module.__name__, "pamsim.controllers"), slots, values, noise,
+                       quantum, delay, float(pressure_margin),
+                       _short(plant_mod.__name__, "pamsim.plants"))
 
 
 def run_prepared(run: PreparedRun, method: str | ButcherTableau = "rk4", *,

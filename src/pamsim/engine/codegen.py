@@ -101,9 +101,24 @@ def render_stepper(tableau: ButcherTableau, rhs: str = "rhs_into") -> str:
     return "\n".join(lines) + "\n"
 
 
+def module_path(name: str, package: str) -> str:
+    """The import path of a plant or controller module: ``<package>.<name>`` for one of
+    pamsim's own (``"knee"``, ``"pid"``), else ``name`` itself (a user's module)."""
+    import importlib.util
+
+    if "." not in name:
+        try:
+            if importlib.util.find_spec(f"{package}.{name}") is not None:
+                return f"{package}.{name}"
+        except (ImportError, ValueError):
+            pass
+    return name
+
+
 def plant_bindings(plant: str, rhs: str) -> str:
     """Imports of a plant module's protocol, its right-hand side bound as ``rhs_into``."""
-    return (f"from pamsim.plants.{plant} import (N_INPUTS, N_MEASUREMENTS, N_REFERENCE,\n"
+    plant = module_path(plant, "pamsim.plants")
+    return (f"from {plant} import (N_INPUTS, N_MEASUREMENTS, N_REFERENCE,\n"
             f"    N_STATES, TRACKED_SCALES, TRACKED_STATES, check_state, constrain, inputs_of,\n"
             f"    measure_into, {rhs} as rhs_into)\n")
 
@@ -153,7 +168,8 @@ def render_kernel(plant: str, rhs: str, controller: str, step_module: str) -> st
     """
     key = f"plant {plant} ({rhs}), controller {controller}, step {step_module}"
     bindings = (plant_bindings(plant, rhs)
-                + f"from pamsim.controllers.{controller} import update as controller_update\n"
+                + f"from {module_path(controller, 'pamsim.controllers')} import update as "
+                  "controller_update\n"
                 + f"from {step_module} import step\n")
     _, _, loop_body = split_bindings(LOOP_SOURCE.read_text(encoding="utf-8"))
     return (HEADER.format(key=key, what="with the step of its module") + OPEN + bindings + CLOSE

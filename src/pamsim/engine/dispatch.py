@@ -20,7 +20,7 @@ import types
 from pathlib import Path
 
 from pamsim import _jit_cache
-from pamsim.engine.codegen import render_kernel, render_step
+from pamsim.engine.codegen import module_path, render_kernel, render_step
 from pamsim.engine.tableau import TABLEAUS, ButcherTableau
 
 _LOADED: dict[str, types.ModuleType] = {}
@@ -37,16 +37,44 @@ def kernel_folder() -> Path:
     return Path(_jit_cache.CACHE_DIR) / "kernels"
 
 
+def _part(name: str) -> str:
+    """A plant or controller name as part of a file name (a user's module path: its
+    dots become double underscores)."""
+    return name.replace(".", "__").replace("-", "_")
+
+
 def step_key(plant: str, rhs: str, tableau: ButcherTableau) -> str:
     """File-name key of a step module; ``generic`` for a tableau that is not built in."""
     method = tableau.name if TABLEAUS.get(tableau.name) is tableau else "generic"
-    return f"step_{plant}_{rhs}_{method}".replace("-", "_")
+    return f"step_{_part(plant)}_{rhs}_{method}".replace("-", "_")
 
 
 def kernel_key(plant: str, rhs: str, controller: str, tableau: ButcherTableau) -> str:
     """File-name key of a kernel; ``generic`` for a tableau that is not built in."""
     method = tableau.name if TABLEAUS.get(tableau.name) is tableau else "generic"
-    return f"{plant}_{rhs}_{controller}_{method}".replace("-", "_")
+    return f"{_part(plant)}_{rhs}_{_part(controller)}_{method}".replace("-", "_")
+
+
+def external_sources(*modules: str) -> str:
+    """A comment line fingerprinting the source of every module given that is not
+    pamsim's own (a user's plant or controller), for the rendered text: an edit to
+    one renders the kernel anew, and numba, finding its file changed, compiles it
+    again (pamsim's own sources key the whole cache folder instead)."""
+    import hashlib
+    import importlib.util
+
+    parts = []
+    for name in modules:
+        if name.startswith("pamsim."):
+            continue
+        spec = importlib.util.find_spec(name)
+        origin = getattr(spec, "origin", None)
+        if origin is None or not os.path.isfile(origin):
+            raise ValueError(f"cannot find the source of module {name!r} (a plant or a "
+                             "controller must be a module importable from a file)")
+        digest = hashlib.sha256(Path(origin).read_bytes()).hexdigest()[:16]
+        parts.append(f"{name}={digest}")
+    return f"# external sources: {' '.join(parts)}\n" if parts else ""
 
 
 def _write_if_changed(path: Path, text: str) -> None:
@@ -66,11 +94,13 @@ def kernel(plant: str, rhs: str, controller: str, tableau: ButcherTableau) -> ty
     Parameters
     ----------
     plant : str
-        Plant module under :mod:`pamsim.plants` (``"knee"``).
+        Plant module under :mod:`pamsim.plants` (``"knee"``), or the import path of a
+        user's plant module (see the docs' "Write your own plant and controller").
     rhs : str
         Name of the plant's right-hand side to step (specialised to a flow law).
     controller : str
-        Controller module under :mod:`pamsim.controllers` (``"pid"``, ``"table"``, ...).
+        Controller module under :mod:`pamsim.controllers` (``"pid"``, ``"table"``, ...),
+        or the import path of a user's controller module.
     tableau : ButcherTableau
         A built-in tableau is written into the stepper; any other runs on the
         generic stepper, which reads it from arrays.
@@ -81,13 +111,17 @@ def kernel(plant: str, rhs: str, controller: str, tableau: ButcherTableau) -> ty
     builtin = TABLEAUS.get(tableau.name) is tableau
     stepping = step_key(plant, rhs, tableau)
     method = f"the {tableau.name} tableau" if builtin else "a tableau given as arrays"
+    plant_path = module_path(plant, "pamsim.plants")
+    controller_path = module_path(controller, "pamsim.controllers")
     if stepping not in _LOADED:
         _DESCRIPTIONS[f"pamsim._kernels.{stepping}"] = (
             f"the {plant} plant's step ({rhs}, {method})")
-        _LOADED[stepping] = _load(stepping, render_step(plant, rhs, tableau if builtin else None))
+        _LOADED[stepping] = _load(stepping, external_sources(plant_path) + render_step(
+            plant, rhs, tableau if builtin else None))
     _DESCRIPTIONS[f"pamsim._kernels.{key}"] = (
         f"the {plant} loop with the {controller} controller ({rhs}, {method})")
-    module = _load(key, render_kernel(plant, rhs, controller, _LOADED[stepping].__name__))
+    module = _load(key, external_sources(plant_path, controller_path) + render_kernel(
+        plant, rhs, controller, _LOADED[stepping].__name__))
     _LOADED[key] = module
     return module
 

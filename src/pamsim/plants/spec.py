@@ -17,7 +17,8 @@ The spec declares:
   acceleration;
 - ``outputs``: derived signals (``outputs_into``), e.g. forces and flows;
 - ``failures``: the codes ``check_state`` returns, in words;
-- ``layout``: the packed parameter vector (:class:`pamsim.plants.layout.Layout`).
+- ``layout``: the packed parameter vector (:class:`pamsim.plants.layout.Layout`), or
+  None for a plant that packs its vector by hand.
 """
 from __future__ import annotations
 
@@ -73,7 +74,7 @@ class PlantSpec:
     tracked: tuple[Tracked, ...]
     outputs: tuple[Signal, ...]
     failures: MappingProxyType
-    layout: Layout
+    layout: Layout | None
     description: str = ""
     _index: dict = field(default=None, init=False, repr=False, compare=False)
 
