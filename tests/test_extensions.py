@@ -107,3 +107,28 @@ def test_a_plant_without_its_module_is_refused():
 
     with pytest.raises(TypeError, match="PLANT_MODULE"):
         simulate(NotAPlant(), PIDParams(), SineReference(), duration=0.1)
+
+
+def test_pamsims_controllers_say_whether_they_fit_a_users_plant(lift):
+    """The generic PID drives the lift's one valve; a controller written for the knee is
+    refused with both names, before anything is compiled."""
+    from pamsim import PIDParams, simulate
+    from pamsim.controllers.sliding_mode import SlidingModeParams
+
+    plant = importlib.import_module("toy_plant")
+    _, ns = lift
+    pid = simulate(plant.LiftParams(), PIDParams(kp_per_rad=400.0, ki_per_rad_s=0.0,
+                                                 kd_s_per_rad=20.0), ns["Lift"](), duration=1.0)
+    assert np.all(np.isfinite(pid["x"])) and pid.commands.shape[1] == 1
+    with pytest.raises(ValueError, match="'sliding-mode' is written for the knee plant"):
+        simulate(plant.LiftParams(), SlidingModeParams(), ns["Lift"](), duration=0.1)
+
+
+def test_a_users_controller_declares_what_it_fits(lift):
+    from pamsim.controllers import fit_problem
+    from pamsim.plants import knee
+
+    controller = importlib.import_module("toy_controller")
+    plant = importlib.import_module("toy_plant")
+    assert fit_problem(controller, plant.SPEC) is None
+    assert "written for the lift plant" in fit_problem(controller, knee.SPEC)

@@ -16,7 +16,7 @@ from typing import Literal
 
 import numpy as np
 
-from pamsim.controllers import CONTROLLERS
+from pamsim.controllers import CONTROLLERS, fit_problem
 from pamsim.engine import oracle
 from pamsim.engine.codegen import module_path
 from pamsim.engine.dispatch import kernel
@@ -338,10 +338,13 @@ def _prepare_other_plant(plant_mod, plant, controller, reference, *, duration, t
     (``pack``) and gives its start state (``start_state(plant, p, value)``, at rest at the
     tracked coordinate's ``value`` [SI]); disturbances are the knee's, so none here."""
     spec = plant_mod.SPEC
+    module = controller_module_of(controller)
+    problem = fit_problem(module, spec)
+    if problem is not None:
+        raise ValueError(problem)
     if disturbances is not None or mean_gauge_pressure is not None:
         raise ValueError(f"plant {spec.kind!r}: disturbances and a start pressure are defined "
                          "for the knee; this plant takes neither")
-    module = controller_module_of(controller)
     control_period = controller.sample_period
     n_control = whole_ratio(duration, control_period, "duration / control period")
     steps_per_control = whole_ratio(control_period, time_step, "control period / time_step")

@@ -42,4 +42,33 @@ SCENARIO_CONTROLLERS = {kind: m for kind, m in CONTROLLERS.items() if kind != ta
 ControllerParams = Annotated[Union[tuple(m.PARAMS for m in SCENARIO_CONTROLLERS.values())],
                              Field(discriminator="kind")]
 
-__all__ = ["CONTROLLERS", "ControllerParams", "PID", "SCENARIO_CONTROLLERS", "pid_update"]
+def fit_problem(module, spec) -> str | None:
+    """Why the controller ``module`` cannot drive the plant of ``spec``
+    (:class:`pamsim.plants.spec.PlantSpec`), or None when it can.
+
+    A controller module declares the plant kinds it is written for (``PLANTS``; None
+    for any whose first measurement is its tracked coordinate, as the PID reads it)
+    and how many valve commands it writes (``COMMANDS_WRITTEN``); a user's controller
+    that declares neither is taken at its word.
+    """
+    kind = getattr(module, "KIND", module.__name__)
+    plants = getattr(module, "PLANTS", None)
+    if plants is not None and spec.kind not in plants:
+        return (f"controller kind {kind!r} is written for the {' and '.join(plants)} plant "
+                f"(it inverts that plant's model); plant {spec.kind!r} needs a controller "
+                "written for it or a generic one (pid, pid-velocity-ff)")
+    written = getattr(module, "COMMANDS_WRITTEN", 1)
+    if written > spec.n_commands:
+        return (f"controller kind {kind!r} writes {written} valve commands; plant "
+                f"{spec.kind!r} takes {spec.n_commands}")
+    if plants is None and hasattr(module, "PLANTS") and (
+            not spec.measurements or spec.measurements[0].name != spec.tracked[0].name):
+        return (f"controller kind {kind!r} reads the tracked coordinate as the first "
+                f"measurement; plant {spec.kind!r} measures "
+                f"{', '.join(m.name for m in spec.measurements)} and tracks "
+                f"{spec.tracked[0].name}")
+    return None
+
+
+__all__ = ["CONTROLLERS", "ControllerParams", "PID", "SCENARIO_CONTROLLERS", "fit_problem",
+           "pid_update"]

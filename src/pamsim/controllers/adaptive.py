@@ -73,6 +73,8 @@ from pamsim.params import Params, SampleRateOfTable, quantity, tables_start_from
 from pamsim.plants.knee import GRAVITY, SHANK_LENGTH
 
 KIND = "adaptive"
+#: Written for the knee (it inverts its model), and writes both of its valve commands.
+PLANTS, COMMANDS_WRITTEN = ("knee",), 2
 TUNABLE = ("sliding.surface_slope_per_s", "sliding.boundary_layer_rad_s", "adaptation_rate")
 N_SLIDING_GAINS = 6
 ADAPTATION, MAX_PAYLOAD, ADAPTATION_BAND, SATURATED_SCALE = range(N_SLIDING_GAINS,

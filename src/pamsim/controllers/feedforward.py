@@ -45,6 +45,8 @@ from pamsim.params import (
 from pamsim.plants.knee import PAYLOAD, THREE_THREE_PAIR, VALVE_LAYOUT
 
 KIND = "pid-feedforward"
+#: Written for the knee (it inverts its model), and writes both of its valve commands.
+PLANTS, COMMANDS_WRITTEN = ("knee",), 2
 TUNABLE = ("pid.kp_per_rad", "pid.ki_per_rad_s", "pid.kd_s_per_rad", "pressure_gain_per_bar")
 FF_WEIGHT, PRESSURE_GAIN, FORCE_RATE = N_GAINS, N_GAINS + 1, N_GAINS + 2
 PRESSURE_SUM = 3  # after the PID's three states

@@ -29,6 +29,9 @@ from numba import njit
 from pamsim.params import PIDParams
 
 KIND = "pid"
+#: Plant kinds it is written for (None: any whose first measurement is its tracked
+#: coordinate), and the valve commands it writes at the most.
+PLANTS, COMMANDS_WRITTEN = None, 1
 #: The parameter set of a scenario's ``[controller]`` with ``kind = "pid"``.
 PARAMS = PIDParams
 #: Fields of :class:`~pamsim.params.PIDParams` that ``pamsim tune`` searches.
@@ -80,13 +83,15 @@ def pid_update(reference, measurement, state, gains, sample_period):
 def update(t, reference, measurement, state, gains, model, command):
     """The controller protocol's update: the PID on the angle, one command for both valves.
 
-    ``reference`` is ``[r, r', r'']`` and ``measurement`` ``[theta, omega, p1, p2]``;
-    the command drives a 5/3 valve (``command[0]``) or, mirrored, a 3/3 pair
-    (``command[1] = -command[0]``: fill one muscle while venting the other).
+    ``reference`` is ``[r, r', r'']`` and ``measurement`` starts with the tracked
+    coordinate (the knee's ``[theta, omega, p1, p2]``); the command drives a 5/3
+    valve (``command[0]``) or, mirrored, a 3/3 pair (``command[1] = -command[0]``:
+    fill one muscle while venting the other); a plant of one valve takes ``command[0]``.
     """
     u = pid_update(reference[0], measurement[0], state, gains, gains[SAMPLE_PERIOD])
     command[0] = u
-    command[1] = -u
+    if command.size > 1:
+        command[1] = -u
 
 
 def pack(params: PIDParams, plant=None) -> np.ndarray:

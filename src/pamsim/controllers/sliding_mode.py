@@ -41,6 +41,8 @@ from pamsim.params import Params, SampleRate, quantity
 from pamsim.plants.knee import PAYLOAD, THREE_THREE_PAIR, VALVE_LAYOUT
 
 KIND = "sliding-mode"
+#: Written for the knee (it inverts its model), and writes both of its valve commands.
+PLANTS, COMMANDS_WRITTEN = ("knee",), 2
 TUNABLE = ("surface_slope_per_s", "switching_gain", "boundary_layer_rad_s")
 LAMBDA, GAIN, PHI, INTEGRAL_GAIN, FORCE_RATE, SAMPLE_PERIOD = range(6)
 INTEGRAL, PRESSURE_SUM = 0, 1

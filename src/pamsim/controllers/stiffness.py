@@ -61,6 +61,8 @@ from pamsim.plants.knee import (
 )
 
 KIND = "stiffness"
+#: Written for the knee (it inverts its model), and writes both of its valve commands.
+PLANTS, COMMANDS_WRITTEN = ("knee",), 2
 TUNABLE = ("pressure_bandwidth_hz",)
 STIFFNESS, PRESSURE_RATE, SAMPLE_PERIOD = range(3)
 

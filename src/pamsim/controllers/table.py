@@ -11,6 +11,8 @@ import numpy as np
 from numba import njit
 
 KIND = "table"
+#: Any plant of two valve commands (a table row holds two).
+PLANTS, COMMANDS_WRITTEN = None, 2
 TUNABLE = ()
 N_STATES = 1
 

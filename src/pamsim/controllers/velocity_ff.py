@@ -23,6 +23,8 @@ from pamsim.controllers.pid import N_GAINS, PID, SAMPLE_PERIOD, U_MAX, U_MIN, pi
 from pamsim.params import Params, PIDParams, SampleRateOfTable, quantity, tables_start_from_defaults
 
 KIND = "pid-velocity-ff"
+#: Any plant whose first measurement is its tracked coordinate (see pid); one command.
+PLANTS, COMMANDS_WRITTEN = None, 1
 TUNABLE = ("pid.kp_per_rad", "pid.ki_per_rad_s", "pid.kd_s_per_rad", "velocity_gain_s_per_rad")
 VELOCITY_GAIN = N_GAINS
 
@@ -57,7 +59,8 @@ def update(t, reference, measurement, state, gains, model, command):
     u = pid_update(reference[0], measurement[0], state, gains, gains[SAMPLE_PERIOD])
     u = min(max(u + gains[VELOCITY_GAIN] * reference[1], gains[U_MIN]), gains[U_MAX])
     command[0] = u
-    command[1] = -u
+    if command.size > 1:  # a 3/3 pair: mirrored
+        command[1] = -u
 
 
 def pack(params: VelocityFeedforwardParams, plant=None) -> np.ndarray:
