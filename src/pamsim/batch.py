@@ -2,29 +2,29 @@
 
 The runs share a duration, control period, step and method; each has its own
 plant parameters, PID gains and reference. Python validates and packs them
-into arrays once; one compiled kernel runs them in parallel (numba ``prange``)
+into arrays once; one compiled kernel runs them in parallel (a compiled part per
+thread, without the GIL: :mod:`pamsim.engine.parts`)
 and returns Table II metrics per run, and the trajectories on request.
 """
 from __future__ import annotations
 
 import math
-import os
 import time as _time
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-import numba
 import numpy as np
 
 from pamsim.engine.dispatch import kernel
+from pamsim.engine.parts import default_threads
 from pamsim.params import (
     DEFAULT_DURATION_S,
     DEFAULT_PRESSURE_MARGIN,
     DEFAULT_TIME_STEP_S,
+    KneeParams,
     StartParams,
 )
-from pamsim.plants.knee import FAILURES, N_INPUTS, N_STATES
-from pamsim.simulation import prepare_closed_loop, resolve_method
+from pamsim.simulation import plant_module, prepare_closed_loop, resolve_method
 
 METRIC_NAMES = ("rmse_deg", "mae_deg", "nrmse_pct")
 
@@ -100,8 +100,9 @@ def simulate_batch(plants, controllers, references, *, duration: float = DEFAULT
         Also return every run's states and commands at the control instants
         (n x (m+1) x 8 floats: mind the memory for large batches).
     threads : int, optional
-        Threads of the kernel (default: all cores numba sees); numba's thread
-        count is restored afterwards.
+        Threads the runs are split over (default: the cores available to the
+        process; never more than the runs). Each runs a compiled part of the batch
+        without the GIL.
     models : KneeParams or sequence, optional
         The controllers' models of the plants (default: each run's plant).
     disturbances : Disturbances or sequence, optional
@@ -135,16 +136,21 @@ def simulate_batch(plants, controllers, references, *, duration: float = DEFAULT
     cache: dict = {}
     for i in range(n):
         st = starts[i]
+        knee_start = isinstance(plants[i], KneeParams)  # another plant starts by its module
         try:
             run = prepare_closed_loop(
                 plants[i], controllers[i], references[i], duration=duration, time_step=time_step,
                 start_angle=None if st.angle_deg is None else math.radians(st.angle_deg),
-                mean_gauge_pressure=st.mean_gauge_pressure(plants[i]), model=models[i],
-                disturbances=disturbances[i], pressure_margin=pressure_margin, cache=cache)
+                mean_gauge_pressure=st.mean_gauge_pressure(plants[i]) if knee_start else None,
+                model=models[i], disturbances=disturbances[i], pressure_margin=pressure_margin,
+                cache=cache)
         except ValueError as error:
             raise ValueError(f"run {i}: {error}") from None
         runs.append(run)
     first = runs[0]
+    if len({run.plant for run in runs}) != 1:
+        raise ValueError("all plants of a batch must be of one kind")
+    spec = plant_module(first.plant).SPEC
     laws = {run.rhs for run in runs}
     m = first.times.size - 1
     x0 = np.stack([r.x0 for r in runs])
@@ -158,6 +164,8 @@ def simulate_batch(plants, controllers, references, *, duration: float = DEFAULT
             shared.append(r.reference)
     reference_index = np.array([index_of[id(r.reference)] for r in runs], dtype=np.int64)
     reference_samples = np.stack(shared)
+    # read-only, as a single run's reference: the kernels then share run_loop's compiled code
+    reference_samples.flags.writeable = False
     widths = {r.gains.size for r in runs}
     gains = np.zeros((n, max(widths)))
     for i, r in enumerate(runs):
@@ -171,41 +179,30 @@ def simulate_batch(plants, controllers, references, *, duration: float = DEFAULT
     schedule_values = np.stack([r.schedule_values for r in runs])
     noise = np.stack([r.noise for r in runs])
 
-    keep_states = np.empty((n, m + 1, N_STATES) if trajectories else (1, 1, N_STATES))
-    keep_commands = np.empty((n, m + 1, N_INPUTS) if trajectories else (1, 1, N_INPUTS))
+    n_states, n_inputs = spec.n_states, spec.n_commands
+    keep_states = np.empty((n, m + 1, n_states) if trajectories else (1, 1, n_states))
+    keep_commands = np.empty((n, m + 1, n_inputs) if trajectories else (1, 1, n_inputs))
     metrics = np.empty((n, 3))
     codes = np.zeros(n, dtype=np.int64)
     failed_times = np.zeros(n)
-    previous = numba.get_num_threads()
-    if threads is not None:
-        numba.set_num_threads(max(1, min(int(threads), numba.config.NUMBA_NUM_THREADS)))
-    used = numba.get_num_threads()
+    if len(laws) == 1:
+        module = kernel(first.plant, laws.pop(), first.controller, tableau)
+    else:  # mixed flow laws: the dispatching right-hand side
+        module = kernel(first.plant, "rhs_into", first.controller, tableau)
     started = _time.perf_counter()
-    try:
-        if len(laws) == 1:
-            module = kernel(first.plant, laws.pop(), first.controller, tableau)
-        else:  # mixed flow laws: the dispatching right-hand side
-            module = kernel(first.plant, "rhs_into", first.controller, tableau)
-        module.run_batch(x0, params, model_params, first.times, first.steps, first.dts, tableau.a,
-                         tableau.b, tableau.c, reference_samples, reference_index, gains,
-                         controller_states,
-                         first.schedule_slots, schedule_values, noise, first.quantum, first.delay,
-                         pressure_margin, trajectories, keep_states, keep_commands, metrics, codes,
-                         failed_times)
-    finally:
-        numba.set_num_threads(previous)
+    used = module.run_batch(x0, params, model_params, first.times, first.steps, first.dts,
+                            tableau.a, tableau.b, tableau.c, reference_samples, reference_index,
+                            gains, controller_states, first.schedule_slots, schedule_values,
+                            noise, first.quantum, first.delay, pressure_margin, trajectories,
+                            keep_states, keep_commands, metrics, codes, failed_times,
+                            threads=threads)
     wall = _time.perf_counter() - started
     failed = codes != 0
     messages = [f"run {i}: failed at t = {failed_times[i]:.6g} s: "
-                f"{FAILURES[int(codes[i])]}" for i in np.flatnonzero(failed)]
+                f"{spec.failures[int(codes[i])]}" for i in np.flatnonzero(failed)]
     return BatchResult(metrics, failed, messages, first.times,
                        keep_states if trajectories else None, wall, used,
                        keep_commands if trajectories else None)
-
-
-def default_threads() -> int:
-    """Cores available to this process."""
-    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
 
 
 __all__ = ["BatchResult", "METRIC_NAMES", "simulate_batch", "default_threads"]

@@ -30,6 +30,7 @@ from pamsim.controllers.inverse import (
     feedforward,
     five_three_command,
     measured_pressure_sum,
+    require_invertible,
     write_commands,
 )
 from pamsim.controllers.pid import N_GAINS, PID, SAMPLE_PERIOD, U_MAX, U_MIN, pid_update
@@ -44,6 +45,8 @@ from pamsim.params import (
 from pamsim.plants.knee import PAYLOAD, THREE_THREE_PAIR, VALVE_LAYOUT
 
 KIND = "pid-feedforward"
+#: Written for the knee (it inverts its model), and writes both of its valve commands.
+PLANTS, COMMANDS_WRITTEN = ("knee",), 2
 TUNABLE = ("pid.kp_per_rad", "pid.ki_per_rad_s", "pid.kd_s_per_rad", "pressure_gain_per_bar")
 FF_WEIGHT, PRESSURE_GAIN, FORCE_RATE = N_GAINS, N_GAINS + 1, N_GAINS + 2
 PRESSURE_SUM = 3  # after the PID's three states
@@ -107,6 +110,7 @@ def update(t, reference, measurement, state, gains, model, command):
 
 def pack(params: FeedforwardParams, plant=None) -> np.ndarray:
     """The PID's gains, then the feedforward's weight and the pressure gain [1/Pa x Pa]."""
+    require_invertible(KIND, plant)
     return np.append(PID(params.pid).packed_gains(),
                      [params.feedforward_weight, params.pressure_gain_per_bar,
                       2.0 * math.pi * params.force_bandwidth_hz])

@@ -34,12 +34,15 @@ from pamsim.controllers.inverse import (
     feedforward,
     five_three_command,
     measured_pressure_sum,
+    require_invertible,
     write_commands,
 )
 from pamsim.params import Params, SampleRate, quantity
 from pamsim.plants.knee import PAYLOAD, THREE_THREE_PAIR, VALVE_LAYOUT
 
 KIND = "sliding-mode"
+#: Written for the knee (it inverts its model), and writes both of its valve commands.
+PLANTS, COMMANDS_WRITTEN = ("knee",), 2
 TUNABLE = ("surface_slope_per_s", "switching_gain", "boundary_layer_rad_s")
 LAMBDA, GAIN, PHI, INTEGRAL_GAIN, FORCE_RATE, SAMPLE_PERIOD = range(6)
 INTEGRAL, PRESSURE_SUM = 0, 1
@@ -103,6 +106,7 @@ def update(t, reference, measurement, state, gains, model, command):
 
 def pack(params: SlidingModeParams, plant=None) -> np.ndarray:
     """``[lambda, k, phi, k_i, force rate [1/s], Ts]``."""
+    require_invertible(KIND, plant)
     return np.array([params.surface_slope_per_s, params.switching_gain,
                      params.boundary_layer_rad_s, params.integral_gain_per_s,
                      2.0 * math.pi * params.force_bandwidth_hz, params.sample_period])

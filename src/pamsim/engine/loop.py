@@ -29,19 +29,22 @@ generic stepper). The reference path (:mod:`pamsim.engine.oracle`) calls the sam
 import math
 
 import numpy as np
-from numba import njit, prange
+from numba import njit
 
 # <bindings>
 from pamsim.controllers.pid import update as controller_update
+from pamsim.engine.parts import parts_for, run_in_parts
 from pamsim.engine.stepper import rk_step as step
 from pamsim.plants.knee import (
     N_INPUTS,
     N_MEASUREMENTS,
+    N_REFERENCE,
     N_STATES,
-    TRACKED,
-    TRACKED_SCALE,
+    TRACKED_SCALES,
+    TRACKED_STATES,
     check_state,
     constrain,
+    inputs_of,
     measure_into,
 )
 
@@ -57,7 +60,7 @@ def control_instant(i, t, x, p_live, model, reference, gains, controller_state, 
     ``p_live`` (the true plant) is updated in place by the schedules; the
     controller's output is written into ``command``, and the command the valve
     receives (``delay`` instants later) into ``applied``. ``history`` (delay + 1,
-    N_INPUTS) holds the commands in flight. ``row`` (3,) receives the reference
+    N_INPUTS) holds the commands in flight. ``row`` (N_REFERENCE,) receives the reference
     sample ``reference[i]`` the controller reads: a copy, since a view of the
     reference (shared by the runs of a batch) would touch its reference count,
     from every thread, at every instant.
@@ -72,7 +75,7 @@ def control_instant(i, t, x, p_live, model, reference, gains, controller_state, 
         q = quantum[k]
         if q > 0.0:
             measurement[k] = q * math.floor(measurement[k] / q + 0.5)
-    for k in range(3):
+    for k in range(N_REFERENCE):
         row[k] = reference[i, k]
     controller_update(t, row, measurement, controller_state, gains, model, command)
     if delay == 0:
@@ -146,8 +149,9 @@ def run_loop(x0, p, model, times, steps, dts, a, b, c, reference, gains, control
     command = np.zeros(N_INPUTS)
     history = np.zeros((delay + 1, N_INPUTS))
     applied = np.empty(N_INPUTS)
-    row = np.empty(3)
-    # element by element, here and below: a slice would be a view to count references of
+    row = np.empty(N_REFERENCE)
+    # element by element, here and below: a slice would be a view to count references of,
+    # and a slice assignment compiles numba's shape-mismatch message (seconds of compile)
     for k in range(n):
         states[0, k] = x[k]
     total = 0
@@ -157,7 +161,7 @@ def run_loop(x0, p, model, times, steps, dts, a, b, c, reference, gains, control
                         measurement, command, applied, row)
         for k in range(N_INPUTS):
             commands[i, k] = applied[k]
-        u = (applied[0], applied[1])  # by value: registers, not memory
+        u = inputs_of(applied)  # by value (a tuple): registers, not memory
         dt = dts[i]
         t0 = times[i]
         for j in range(steps[i]):
@@ -166,7 +170,8 @@ def run_loop(x0, p, model, times, steps, dts, a, b, c, reference, gains, control
             total += 1
             code = check_state(x_new, p_live, pressure_margin)
             if code != 0:
-                states[m, :] = x_new
+                for k in range(n):
+                    states[m, k] = x_new[k]
                 return code, total, t0 + (j + 1) * dt
             for k in range(n):
                 x[k] = x_new[k]
@@ -180,72 +185,93 @@ def run_loop(x0, p, model, times, steps, dts, a, b, c, reference, gains, control
     return 0, total, times[m]
 
 
-#: Groups of runs a batch is split into for its threads (each reuses its scratch arrays).
-BATCH_CHUNKS = 64
-
-
 @njit(cache=True, error_model="numpy")
 def tracking_metrics_into(reference, states, code, out):
-    """RMSE, maximum absolute error and NRMSE [%] of the tracked state into ``out``.
+    """RMSE, maximum absolute error and NRMSE [%] of the tracked coordinates into ``out``.
 
-    RMSE and the maximum error are in the plant's display unit (``TRACKED_SCALE``
-    times SI: degrees for the knee). NaN for a failed run (``code != 0``), and NRMSE
-    NaN for a constant reference; callers report both explicitly.
+    Each tracked coordinate (``TRACKED_STATES``, whose values are the reference
+    columns 0, 3, ...) is scored over every instant, its RMSE and maximum error in
+    the plant's display unit (``TRACKED_SCALES`` times SI: degrees for the knee).
+    With one coordinate (the knee) ``out`` holds its metrics, Table II's; with more,
+    their aggregate: the root mean square of the RMSEs, the largest maximum error and
+    the mean NRMSE. NaN for a failed run (``code != 0``), and NRMSE NaN for a constant
+    reference; callers report both explicitly.
     """
     if code != 0:
         out[:] = np.nan
         return
     m = reference.shape[0]
-    total, worst = 0.0, 0.0
-    low, high = reference[0, 0], reference[0, 0]
-    for i in range(m):
-        error = reference[i, 0] - states[i, TRACKED]
-        total += error * error
-        worst = max(worst, abs(error))
-        low, high = min(low, reference[i, 0]), max(high, reference[i, 0])
-    rms = math.sqrt(total / m)
-    out[0] = TRACKED_SCALE * rms
-    out[1] = TRACKED_SCALE * worst
-    out[2] = 100.0 * rms / (high - low) if high > low else np.nan
+    n_tracked = len(TRACKED_STATES)
+    squares, largest, nrmse_sum = 0.0, 0.0, 0.0
+    for c in range(n_tracked):
+        state, scale, column = TRACKED_STATES[c], TRACKED_SCALES[c], 3 * c
+        total, worst = 0.0, 0.0
+        low, high = reference[0, column], reference[0, column]
+        for i in range(m):
+            error = reference[i, column] - states[i, state]
+            total += error * error
+            worst = max(worst, abs(error))
+            low, high = min(low, reference[i, column]), max(high, reference[i, column])
+        rms = math.sqrt(total / m)
+        nrmse = 100.0 * rms / (high - low) if high > low else np.nan
+        if n_tracked == 1:
+            out[0], out[1], out[2] = scale * rms, scale * worst, nrmse
+            return
+        squares += (scale * rms) ** 2
+        largest = max(largest, scale * worst)
+        nrmse_sum += nrmse
+    out[0] = math.sqrt(squares / n_tracked)
+    out[1] = largest
+    out[2] = nrmse_sum / n_tracked
 
 
-@njit(cache=True, parallel=True, error_model="numpy")
-def run_batch(x0, params, models, times, steps, dts, a, b, c, references, reference_index,
-              gains, controller_states, schedule_slots, schedule_values, noise, quantum, delay,
-              pressure_margin, keep, trajectories, kept_commands, metrics, codes, failed_times):
-    """:func:`run_loop` for every row of the inputs, in parallel; metrics per run.
+@njit(cache=True, nogil=True, error_model="numpy")
+def run_batch_part(part, parts, x0, params, models, times, steps, dts, a, b, c, references,
+                   reference_index, gains, controller_states, schedule_slots, schedule_values,
+                   noise, quantum, delay, pressure_margin, keep, trajectories, kept_commands,
+                   metrics, codes, failed_times):
+    """:func:`run_loop` for the runs ``part, part + parts, ...`` of a batch; metrics per run.
 
     Row ``r`` of ``x0``, ``params``, ``models``, ``gains``, ``controller_states``,
     ``schedule_values`` and ``noise`` is run ``r``; its reference is
     ``references[reference_index[r]]`` (runs share their references' samples). ``keep``
     stores each run's states and commands in ``trajectories[r]`` and
-    ``kept_commands[r]`` (else scratch arrays, one per group of :data:`BATCH_CHUNKS`
-    interleaved runs, so that a large batch does not allocate, and fault in, the
-    memory of a trajectory for every run).
+    ``kept_commands[r]`` (else one scratch array per part, reused by its runs, so
+    that a large batch does not allocate, and fault in, the memory of a trajectory
+    for every run). Compiled without the GIL: :func:`run_batch` runs the parts on
+    threads.
     """
     runs = x0.shape[0]
     m = times.size - 1
-    chunks = min(runs, BATCH_CHUNKS)
-    for k in prange(chunks):  # runs k, k + chunks, ...: one scratch array each, reused
-        scratch_states = np.empty((0 if keep else m + 1, N_STATES))
-        scratch_commands = np.empty((0 if keep else m + 1, N_INPUTS))
-        for r in range(k, runs, chunks):
-            states = trajectories[r] if keep else scratch_states
-            commands = kept_commands[r] if keep else scratch_commands
-            reference = references[reference_index[r]]
-            code, total, t_end = run_loop(x0[r], params[r], models[r], times, steps, dts, a, b,
-                                          c, reference, gains[r], controller_states[r],
-                                          schedule_slots, schedule_values[r], noise[r], quantum,
-                                          delay, pressure_margin, states, commands)
-            codes[r], failed_times[r] = code, t_end
-            tracking_metrics_into(reference, states, code, metrics[r])
+    scratch_states = np.empty((0 if keep else m + 1, N_STATES))
+    scratch_commands = np.empty((0 if keep else m + 1, N_INPUTS))
+    for r in range(part, runs, parts):
+        states = trajectories[r] if keep else scratch_states
+        commands = kept_commands[r] if keep else scratch_commands
+        reference = references[reference_index[r]]
+        code, total, t_end = run_loop(x0[r], params[r], models[r], times, steps, dts, a, b, c,
+                                      reference, gains[r], controller_states[r], schedule_slots,
+                                      schedule_values[r], noise[r], quantum, delay,
+                                      pressure_margin, states, commands)
+        codes[r], failed_times[r] = code, t_end
+        tracking_metrics_into(reference, states, code, metrics[r])
 
 
-@njit(cache=True, parallel=True, error_model="numpy")
-def advance_batch(instants, times, steps, dts, a, b, c, x, p_live, models, references, gains,
-                  controller_states, schedule_slots, schedule_values, noise, quantum, history,
-                  delay, pressure_margin, measurements, applied, codes, failed_times):
-    """One control interval of each of N loops, in parallel: :func:`run_loop` stepped from outside.
+def run_batch(*args, threads=None):
+    """:func:`run_batch_part` over every run (its arguments after ``part, parts``), split
+    over ``threads`` threads (default: the cores available); returns the parts used."""
+    parts = parts_for(args[0].shape[0], threads)
+    run_in_parts(run_batch_part, args, parts)
+    return parts
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def advance_batch_part(part, parts, instants, times, steps, dts, a, b, c, x, p_live, models,
+                       references, gains, controller_states, schedule_slots, schedule_values,
+                       noise, quantum, history, delay, pressure_margin, measurements, applied,
+                       codes, failed_times):
+    """One control interval of the loops ``part, part + parts, ...`` of N: :func:`run_loop`
+    stepped from outside (:func:`advance_batch` runs the parts on threads).
 
     Run ``r``, at instant ``i = instants[r]`` (``i < m``), does what :func:`run_loop`
     does over its interval ``i``: :func:`control_instant`, then ``steps[i]`` steps
@@ -264,20 +290,23 @@ def advance_batch(instants, times, steps, dts, a, b, c, x, p_live, models, refer
     """
     runs = x.shape[0]
     n = x.shape[1]
-    for r in prange(runs):
+    stages = np.empty((b.size, n))
+    x_stage = np.empty(n)
+    x_new = np.empty(n)
+    measurement = np.empty(N_MEASUREMENTS)
+    command = np.zeros(N_INPUTS)
+    row = np.empty(N_REFERENCE)
+    for r in range(part, runs, parts):
         if codes[r] != 0:
             continue
         i = instants[r]
-        xr, pr, u = x[r], p_live[r], applied[r]
-        stages = np.empty((b.size, n))
-        x_stage = np.empty(n)
-        x_new = np.empty(n)
-        measurement = np.empty(N_MEASUREMENTS)
-        command = np.zeros(N_INPUTS)
-        row = np.empty(3)
+        xr, pr, given = x[r], p_live[r], applied[r]
+        for k in range(N_INPUTS):
+            command[k] = 0.0
         control_instant(i, times[i], xr, pr, models[r], references[r], gains[r],
                         controller_states[r], schedule_slots, schedule_values[r], noise[r],
-                        quantum, history[r], delay, measurement, command, u, row)
+                        quantum, history[r], delay, measurement, command, given, row)
+        u = inputs_of(given)
         dt = dts[i]
         t0 = times[i]
         code = 0
@@ -285,7 +314,8 @@ def advance_batch(instants, times, steps, dts, a, b, c, x, p_live, models, refer
             step(t0 + j * dt, xr, u, pr, dt, a, b, c, stages, x_stage, x_new)
             constrain(x_new, pr)
             code = check_state(x_new, pr, pressure_margin)
-            xr[:] = x_new
+            for k in range(n):
+                xr[k] = x_new[k]
             if code != 0:
                 codes[r], failed_times[r] = code, t0 + (j + 1) * dt
                 break
@@ -304,3 +334,11 @@ def advance_batch(instants, times, steps, dts, a, b, c, x, p_live, models, refer
             q = quantum[k]
             if q > 0.0:
                 y[k] = q * math.floor(y[k] / q + 0.5)
+
+
+def advance_batch(*args, threads=None):
+    """:func:`advance_batch_part` over every loop (its arguments after ``part, parts``),
+    split over ``threads`` threads (default: the cores available)."""
+    parts = parts_for(args[0].shape[0], threads)
+    run_in_parts(advance_batch_part, args, parts)
+    return parts
