@@ -45,6 +45,33 @@ def test_the_packages_own_layouts_are_in_the_key():
     assert not any(s.startswith(("cli/", "app/", "plots/")) for s in sources)
 
 
+def test_every_module_level_import_of_pamsim_starts_a_line():
+    """The key reads module-level imports as the lines that start with them: none may sit
+    in a module-level if, try or with block, where that reading would miss it."""
+    import ast
+
+    def nested_imports(statements, top=True):
+        for node in statements:
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef)):
+                continue
+            if isinstance(node, ast.If) and "TYPE_CHECKING" in ast.unparse(node.test):
+                continue  # never runs
+            if isinstance(node, (ast.Import, ast.ImportFrom)) and not top:
+                yield node
+            for field in ("body", "orelse", "finalbody", "handlers"):
+                yield from nested_imports(getattr(node, field, []) or [], top=False)
+
+    found = []
+    for path in sorted(_jit_cache._PACKAGE.rglob("*.py")):
+        tree = ast.parse(path.read_bytes())
+        for node in nested_imports(tree.body):
+            names = [node.module or ""] if isinstance(node, ast.ImportFrom) else \
+                [a.name for a in node.names]
+            if getattr(node, "level", 0) or any(n.startswith("pamsim") for n in names):
+                found.append(f"{path.relative_to(_jit_cache._PACKAGE)}:{node.lineno}")
+    assert found == []
+
+
 @pytest.mark.slow
 def test_reordered_parameter_fields_get_a_new_cache_and_the_right_answer(tmp_path):
     """Two fields of a parameter set swapped (physically nothing) in a copy of the package:

@@ -53,6 +53,8 @@ PAGES = ("README.md", "docs/cli.md", "docs/usage.md", "docs/model.md", "docs/con
          "docs/engine.md", "docs/app.md", "docs/testing.md")
 #: The page that tests/test_readme_interop.py runs (it needs the gym and fmi extras).
 INTEROP_PAGES = ("docs/interop.md",)
+#: Pages whose code another test runs, as files of a user's own (by the test file).
+ELSEWHERE = {"docs/extending.md": "tests/test_extensions.py"}
 FENCE = re.compile(r"^```(\w*)[ \t]*\n(.*?)^```", re.S | re.M)
 #: Commands that take long: run by the slow test.
 SLOW = ("pamsim paper", "pamsim bench", "pamsim sweep examples/sweeps/sweep_uncertainty.toml",
@@ -468,6 +470,9 @@ def test_every_docs_page_with_commands_is_run_by_a_test():
     for page in sorted((ROOT / "docs").glob("*.md")):
         name = f"docs/{page.name}"
         fenced = {lang for lang, _ in FENCE.findall(page.read_text(encoding="utf-8"))}
+        if name in ELSEWHERE:  # that test reads the page by its file name
+            assert f'"{Path(name).name}"' in (ROOT / ELSEWHERE[name]).read_text(encoding="utf-8")
+            continue
         if fenced & {"sh", "python", "toml"}:
             assert name in PAGES + INTEROP_PAGES, f"{name}: its commands are run by no test"
 

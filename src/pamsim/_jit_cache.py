@@ -58,8 +58,9 @@ def _module_file(package: Path, name: str) -> Path | None:
     return None
 
 
-#: An import statement (``from`` with a parenthesised list over lines, or ``import``).
-_IMPORT = re.compile(rb"^[ \t]*(?:from[ \t]+(\.*[\w.]*)[ \t]+import[ \t]+(\([^)]*\)|[^\n#;]*)"
+#: A module-level import statement (``from`` with a parenthesised list over lines, or
+#: ``import``), at the start of a line: what runs when the module is imported.
+_IMPORT = re.compile(rb"^(?:from[ \t]+(\.*[\w.]*)[ \t]+import[ \t]+(\([^)]*\)|[^\n#;]*)"
                      rb"|import[ \t]+([^\n#;]*))", re.MULTILINE)
 
 
@@ -69,10 +70,16 @@ def _names(listing: bytes) -> list[str]:
 
 
 def _imported(package: Path, path: Path) -> set[Path]:
-    """The pamsim modules a file imports anywhere in it (inside functions too, and in a
-    docstring's example: more is harmless), and for ``from pamsim.x import y`` the
-    submodule ``y`` where there is one. Read as text, not parsed: it runs at each
-    first kernel of a process."""
+    """The pamsim modules a file imports at module level (and in a docstring's example
+    that starts a line: more is harmless), and for ``from pamsim.x import y`` the
+    submodule ``y`` where there is one.
+
+    Only module-level imports can change what compiled code reads: numba freezes
+    module globals, which module-level code defines, and an ``njit`` function cannot
+    import. An import inside a function runs later, and what it computes reaches a
+    kernel only as an argument. pamsim writes its module-level imports at the start
+    of a line (a test checks it), so they are read as text, not parsed: this runs at
+    each first kernel of a process."""
     here = path.relative_to(package).with_suffix("").parts[:-1]  # the module's package
     names: set[str] = set()
     for match in _IMPORT.finditer(path.read_bytes()):

@@ -118,8 +118,9 @@ def kernel(plant: str, rhs: str, controller: str, tableau: ButcherTableau) -> ty
             f"the {plant} plant's step ({rhs}, {method})")
         _LOADED[stepping] = _load(stepping, external_sources(plant_path) + render_step(
             plant, rhs, tableau if builtin else None))
+    kind = getattr(sys.modules.get(controller_path), "KIND", controller)
     _DESCRIPTIONS[f"pamsim._kernels.{key}"] = (
-        f"the {plant} loop with the {controller} controller ({rhs}, {method})")
+        f"the {plant} loop with the {kind} controller ({rhs}, {method})")
     module = _load(key, external_sources(plant_path, controller_path) + render_kernel(
         plant, rhs, controller, _LOADED[stepping].__name__))
     _LOADED[key] = module
