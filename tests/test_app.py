@@ -6,8 +6,11 @@ Selenium) as a person would: it types a gain, picks a reference and types its pe
 a run, downloads the scenario, the time series and the figure, and types invalid values.
 What the page plots and shows is compared with :func:`pamsim.simulate` run here on the
 same parameters, the downloaded scenario is run again with ``pamsim run``, and the
-messages with those of ``pamsim check``. Without a browser the test is skipped, except in
-CI (``CI`` set), where that is a failure.
+messages with those of ``pamsim check``; a half-typed number is shown not to run. Without a
+browser the test is skipped, except in CI (``CI`` set), where that is a failure.
+
+The server test starts ``pamsim app`` too and opens several sessions at once over Bokeh's
+protocol (:mod:`pamsim.app.probe`), some leaving early, then reads the server's log.
 """
 from __future__ import annotations
 
@@ -40,7 +43,7 @@ from pamsim.app.controls import (
     reference_controls,
     simulation_controls,
 )
-from pamsim.app.session import MAX_SAMPLES, Session, plot_data, problem_target
+from pamsim.app.session import MAX_SAMPLES, Session, plot_data, problem_target, run_warnings
 from pamsim.cli import EXIT_INPUT, main
 from pamsim.controllers import SCENARIO_CONTROLLERS
 from pamsim.controllers.sliding_mode import SlidingModeParams
@@ -110,8 +113,8 @@ def test_the_static_law_is_chosen_on_the_page_with_its_own_coefficients():
     assert law.options == list(STATIC_LAW_FIELDS)
 
     def shown():
-        return {path.rsplit(".", 1)[1] for path, r in page.rows.items()
-                if path.startswith("plant.muscle.") and r.layout.visible
+        return {path.rsplit(".", 1)[1] for path in page.rows
+                if path.startswith("plant.muscle.") and page.shown(path)
                 and path.rsplit(".", 1)[1] in set(MuscleParams.model_fields) - {
                     "braid_angle_deg", "rest_length_m", "radius_mm", "viscous_friction_Ns",
                     "coulomb_friction_N", "static_law", "friction_rate_width_per_s"}}
@@ -132,9 +135,11 @@ def test_the_static_law_is_chosen_on_the_page_with_its_own_coefficients():
     page._evaluate()
     muscle = page.session.current.scenario.plant.muscle
     assert (muscle.static_law, muscle.force_gain) == ("tondu-lopez", 14.0)
-    assert doc.get_model_by_name("input:plant.muscle.force_gain").value == 14.0
     assert shown() == {"correction_k"}
+    assert doc.get_model_by_name("input:plant.muscle.force_gain") is None  # off the page
     assert page.session.current.metrics == base.run().metrics()
+    law.value = "reynolds"  # on show again: at the default, not at the 16 typed before
+    assert doc.get_model_by_name("input:plant.muscle.force_gain").value == 14.0
 
 
 def test_the_controllers_model_is_set_on_the_page_as_the_model_section(tmp_path, capsys):
@@ -407,6 +412,7 @@ def test_plotted_data_keeps_every_extreme():
 def test_page_opens_on_every_example_scenario():
     """Gait, table, datasheet valve, slow valve: each page's first run is the file's run."""
     pytest.importorskip("bokeh")
+    from bokeh.core.validation.check import check_integrity
     from bokeh.document import Document
 
     from pamsim.app.page import build_document
@@ -419,14 +425,17 @@ def test_page_opens_on_every_example_scenario():
         doc = Document()
         page = build_document(doc, scenario)
         assert page.session.current is not None, (path, page._status)
-        assert not doc.get_model_by_name("error:general").visible
+        assert doc.get_model_by_name("error:general") is None  # no message, so none made
+        # Bokeh's own checks of a document, which the server skips for every tab
+        issues = check_integrity(doc.models)
+        assert issues.error == [] and issues.warning == [], (path, issues)
         kind = doc.get_model_by_name("reference_kind")
         assert kind.value == scenario.reference.kind and ("table" in kind.options) == (
             scenario.reference.kind == "table")
         expected = scenario.run().metrics()
         assert page.session.current.metrics == expected, path
         if scenario.reference.kind == "table":  # its own controls, none of them a file name
-            assert page.rows["reference.interpolation"].layout.visible
+            assert page.shown("reference.interpolation")
             assert doc.get_model_by_name("input:reference.file") is None
 
 
@@ -504,10 +513,12 @@ def test_page_rebuilds_the_gains_for_the_chosen_controller():
                  "input:disturbances.supply.pressure_bar_abs",
                  "input:disturbances.sensors.angle_noise_deg", "input:disturbances.valve.delay_s"):
         assert doc.get_model_by_name(name) is not None, name
-    assert not page.rows["disturbances.torque.torque_Nm"].layout.visible  # kind "none"
+    assert not page.shown("disturbances.torque.torque_Nm")  # kind "none"
+    assert doc.get_model_by_name("input:disturbances.torque.torque_Nm") is None  # not made yet
     doc.get_model_by_name("input:disturbances.torque.kind").value = "step"
-    assert page.rows["disturbances.torque.torque_Nm"].layout.visible
-    assert not page.rows["disturbances.torque.duration_s"].layout.visible
+    assert page.shown("disturbances.torque.torque_Nm")
+    assert doc.get_model_by_name("input:disturbances.torque.torque_Nm") is not None
+    assert not page.shown("disturbances.torque.duration_s")
 
     kind.value = "pid-feedforward"
     assert doc.get_model_by_name("input:controller.pid.kp_per_rad").value == 2.0
@@ -528,6 +539,205 @@ def test_page_rebuilds_the_gains_for_the_chosen_controller():
                               "controller.pressure_bandwidth_hz"}
     assert "controller.pid.kp_per_rad" not in page.rows
     assert page.session.figure_png()[1].startswith(PNG_SIGNATURE)
+
+
+def short_sine(duration: float = 2.0, **controller):
+    """The paper's sine scenario over ``duration`` seconds, with PID gains changed."""
+    base = paper_scenarios()["sine"]
+    return base.model_copy(update={"simulation": SimulationParams(duration_s=duration),
+                                   "controller": base.controller.model_copy(update=controller)})
+
+
+def test_each_disturbance_has_a_heading_over_its_fields():
+    """The payload's and the supply's ``at_s`` each sit under the heading of their own table."""
+    pytest.importorskip("bokeh")
+    from bokeh.document import Document
+
+    from pamsim.app.controls import DISTURBANCE_SECTIONS, TORQUE_FIELDS
+    from pamsim.app.page import build_document
+
+    doc = Document()
+    page = build_document(doc, short_sine())
+    doc.get_model_by_name("input:disturbances.torque.kind").value = "stance"  # all its fields
+    # the controls' grid line by line, and the disturbance heading last seen above each field
+    heading, under, headings = None, {}, []
+    for model, *_ in sorted(page.controls.children, key=lambda child: child[1:3]):
+        name = model.name or ""
+        if name.startswith("heading:"):
+            heading = name.split(":", 1)[1]
+            headings.append(heading)
+            assert f"[{heading}]" in model.text
+        elif name.startswith("input:disturbances."):
+            under[name.split(":", 1)[1]] = heading
+        elif name.startswith("input:") and heading is not None:
+            heading = None  # the next section: no disturbance heading over its fields
+    assert headings == [section for section, _ in DISTURBANCE_SECTIONS]
+    expected = {f"{section}.{name}" for section, model in DISTURBANCE_SECTIONS
+                for name in model.model_fields
+                if section != "disturbances.torque" or name in ("kind", *TORQUE_FIELDS["stance"])}
+    assert set(under) == expected
+    assert {"disturbances.payload.at_s", "disturbances.supply.at_s"} <= set(under)
+    for path, section in under.items():
+        assert section == path.rsplit(".", 1)[0], path
+    texts = [doc.get_model_by_name(f"heading:{h}").text for h in headings]
+    assert len(set(texts)) == len(texts)  # each says what its disturbance does
+
+
+def test_worker_pool_size_follows_the_cores():
+    from pamsim.app.runs import MAX_WORKERS, RunPool, worker_count
+
+    assert [worker_count(n) for n in (1, 2, 3, 4, 16)] == [2, 2, 3, 4, MAX_WORKERS]
+    pool = RunPool()
+    try:
+        assert pool.workers == worker_count()
+    finally:
+        pool.shutdown()
+
+
+def test_first_runs_of_a_kernel_are_told_apart_by_what_picks_the_kernel():
+    """Gains and references share a kind (one kernel); a controller, method, valve or law
+    does not; any dict a browser could send gives a kind, never an error."""
+    import copy
+
+    from pamsim.app.controls import assign
+    from pamsim.app.runs import run_kind
+
+    data = paper_scenarios()["sine"].model_dump()
+    same = copy.deepcopy(data)
+    assign(same, "controller.kp_per_rad", 3.0)
+    assign(same, "reference.period_s", 4.0)
+    assert run_kind(same) == run_kind(data)
+    for path, value in (("controller.kind", "sliding-mode"), ("simulation.method", "euler"),
+                        ("plant.valve.layout", "3/3-pair"), ("plant.valve.flow_law", "iso6358"),
+                        ("plant.muscle.static_law", "reynolds")):
+        other = copy.deepcopy(data)
+        assign(other, path, value)
+        assert run_kind(other) != run_kind(data), path
+    for junk in (None, [], {"controller": [1]}, {"plant": {"valve": [{"layout": 1}]}}):
+        hash(run_kind(junk))
+
+
+def test_a_tabs_runs_go_to_the_pool_with_only_its_newest_values():
+    """Values superseded while a run waits are never run; the run that starts takes the newest."""
+    pytest.importorskip("bokeh")
+    import asyncio
+    import threading
+
+    from bokeh.document import Document
+
+    from pamsim.app.page import build_document
+    from pamsim.app.runs import RunPool, start_run
+
+    base = short_sine()
+    start = start_run(base)
+    pool = RunPool(2)
+    try:
+        doc = Document()
+        page = build_document(doc, base, runs=pool, start=start)
+        # the tab opens with the run made once for every tab, not a run of its own
+        first = page.session.current
+        assert first.number == 1 and first.result is start[0].run.result
+        assert first.metrics == base.run().metrics()
+        kp = doc.get_model_by_name("input:controller.kp_per_rad")
+        for value in (5.0, 6.0, 6.5):  # typed while the tab's run waits in the pool
+            kp.value = value
+        assert page._busy and page._latest.waiting
+        # what the tab's run does when a worker starts it
+        threads = []
+
+        def job():
+            threads.append(threading.current_thread().name)
+            return page._take_and_compute()
+
+        computed = pool.submit(job).result(timeout=300)
+        assert threads[0].startswith("pamsim-run")
+        assert page._latest.dropped == 2 and not page._latest.waiting  # 5.0 and 6.0: never run
+        page._finish_run(computed)
+        current = page.session.current
+        assert current.number == 2 and current.scenario.controller.kp_per_rad == 6.5
+        assert current.metrics == short_sine(kp_per_rad=6.5).run().metrics()
+        assert not page._busy  # nothing waited: no run after it
+        # a closed tab's waiting values are dropped, not run, and nothing more is sent to it
+        kp.value = 4.0
+        page._session_destroyed(None)
+        assert pool.submit(page._take_and_compute).result(timeout=300) is None
+        callbacks = len(doc.session_callbacks)
+        asyncio.run(page._run_in_worker())  # a run that was on its way when the tab closed
+        assert len(doc.session_callbacks) == callbacks
+    finally:
+        pool.shutdown()
+
+
+def test_the_page_shows_the_warnings_of_pamsim_run(tmp_path, capsys):
+    """kp = 73: a limit cycle saturating the valve; the page says what ``pamsim run`` says."""
+    pytest.importorskip("bokeh")
+    from bokeh.document import Document
+
+    from pamsim.app.page import build_document
+
+    scenario = short_sine(kp_per_rad=73.0)
+    path = tmp_path / "kp73.toml"
+    path.write_text(dump_scenario(scenario), encoding="utf-8")
+    capsys.readouterr()
+    assert main(["run", str(path), "--out", str(tmp_path / "run")]) == 0
+    prefix = "pamsim: warning: "
+    printed = [line.removeprefix(prefix) for line in capsys.readouterr().err.splitlines()
+               if line.startswith(prefix)]
+    assert any("sat at a limit" in line for line in printed)
+    assert any("oscillates" in line for line in printed)
+    written = json.loads((tmp_path / "run" / "metrics.json").read_text())
+    assert written["warnings"] == printed
+
+    doc = Document()
+    page = build_document(doc, scenario)
+    assert list(page.session.current.warnings) == printed
+    assert page.summary.warnings.splitlines() == [f"warning: {line}" for line in printed]
+    # a bad value keeps the run on show, and its warnings with it
+    doc.get_model_by_name("input:controller.kp_per_rad").value = -1.0
+    page._evaluate()
+    assert page._stale and page.summary.warnings.splitlines() == [
+        f"warning: {line}" for line in printed]
+    # a gentler gain: the warnings of that run, again those pamsim run prints for it
+    doc.get_model_by_name("input:controller.kp_per_rad").value = 2.0
+    page._evaluate()
+    path.write_text(dump_scenario(page.session.current.scenario), encoding="utf-8")
+    capsys.readouterr()
+    assert main(["run", str(path), "--out", str(tmp_path / "gentle")]) == 0
+    gentle = [line.removeprefix(prefix) for line in capsys.readouterr().err.splitlines()
+              if line.startswith(prefix)]
+    assert gentle != printed
+    assert page.summary.warnings.splitlines() == [f"warning: {line}" for line in gentle]
+
+
+@pytest.mark.slow
+def test_sessions_leaving_early_leave_no_traceback_in_the_server_log(tmp_path):
+    """Tabs that go while the server is busy (before the document, with the connection
+    dropped, after sending a change) leave the log clean, and the server serves on."""
+    pytest.importorskip("bokeh")
+    import time
+
+    from pamsim.app.browser import start_server
+    from pamsim.app.probe import LEAVE_POINTS, run_sessions, tracebacks
+
+    log = tmp_path / "server.log"
+    process, url = start_server(log=log)
+    try:
+        change = ("input:controller.kp_per_rad", 5.0)  # entered once the first plot is in
+        stayed, left = run_sessions(url, 3, 3 * len(LEAVE_POINTS), timeout=300, change=change)
+        time.sleep(2.0)  # the server notices the dropped connections and lets them go
+        again, _ = run_sessions(url, 1, 0, timeout=300, change=change)
+    finally:
+        process.terminate()
+        process.wait(timeout=30)
+    text = log.read_text(encoding="utf-8")
+    assert tracebacks(text) == [], text[-4000:]
+    assert "Error" not in text, text[-4000:]
+    assert "warmed up" in text  # the kernels were loaded before the first tab
+    assert sorted({t.left for t in left}) == sorted(LEAVE_POINTS)
+    assert all(t.error is None for t in left), [t.error for t in left]
+    for timing in stayed + again:  # each saw its first plot, then its own run's
+        assert timing.error is None and timing.first_plot_s is not None, timing
+        assert timing.rerun_s is not None, timing
 
 
 # ----------------------------------------------------------------------------- browser
@@ -585,6 +795,8 @@ def test_page_in_a_browser(page, tmp_path, capsys):
     first = simulate(plant, PIDParams(), SineReference(), duration=duration)
     assert_plotted(page, first)
     assert page.metrics() == expected_texts(first)
+    assert page.warnings() == [f"warning: {line}" for line in
+                               run_warnings(paper_scenarios()["sine"], first)]
     # a click on a legend entry hides its line, a second click shows it again
     for visible in (False, True):
         page.legend_entry("line:theta_deg", "angle").click()
@@ -675,3 +887,28 @@ def test_page_in_a_browser(page, tmp_path, capsys):
                        TriangleReference(period_s=1.5), duration=duration)
     assert_plotted(page, sliding)
     assert page.metrics() == expected_texts(sliding)
+
+    # a half-typed value runs nothing: one digit of the friction's 300 deleted is not sent
+    # until it is committed, and a change made meanwhile elsewhere runs with the 300
+    from selenium.webdriver.common.action_chains import ActionChains
+    from selenium.webdriver.common.keys import Keys
+
+    box = page.element("input:plant.muscle.viscous_friction_Ns")
+    box.click()
+    ActionChains(page.driver).send_keys(Keys.END + Keys.BACKSPACE).perform()
+    assert box.get_attribute("value") == "30"
+    page.script("Bokeh.documents[0].get_model_by_name(arguments[0]).value = 0.9;",
+                "input:controller.switching_gain")  # set from a script: the box keeps focus
+    run = page.wait_run(run)
+    assert box.get_attribute("value") == "30"  # still being typed
+    assert page.value("plant.muscle.viscous_friction_Ns") == 300
+    gain = SlidingModeParams(switching_gain=0.9)
+    assert page.metrics() == expected_texts(
+        simulate(plant, gain, TriangleReference(period_s=1.5), duration=duration))
+    ActionChains(page.driver).send_keys(Keys.ENTER).perform()  # committed: now it runs
+    run = page.wait_run(run)
+    assert page.value("plant.muscle.viscous_friction_Ns") == 30
+    lighter = plant.model_copy(update={"muscle": plant.muscle.model_copy(
+        update={"viscous_friction_Ns": 30.0})})
+    assert page.metrics() == expected_texts(
+        simulate(lighter, gain, TriangleReference(period_s=1.5), duration=duration))

@@ -14,6 +14,7 @@ import re
 import shutil
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 from urllib.parse import urlsplit
@@ -35,16 +36,25 @@ def browser_missing() -> str | None:
     return None
 
 
-def start_server(scenario: str | Path | None = None, timeout: float = 180.0):
+def start_server(scenario: str | Path | None = None, timeout: float = 180.0,
+                 log: str | Path | None = None):
     """Start ``pamsim app`` on a free loopback port; returns ``(process, url)``.
 
     The first start of a machine compiles the kernels, hence the long ``timeout`` [s].
+    ``log`` is a file that receives the server's log (its standard error); without it the
+    log is discarded once the server is up.
     """
-    command = [sys.executable, "-m", "pamsim.cli", "app", "--port", "0"]
+    command = [sys.executable, "-m", "pamsim.cli", "app", "--port", "0", "--address",
+               "127.0.0.1"]
     if scenario is not None:
         command.insert(4, str(scenario))
-    process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                               text=True)
+    log_file = open(log, "w", encoding="utf-8") if log is not None else None
+    try:
+        process = subprocess.Popen(command, stdout=subprocess.PIPE,
+                                   stderr=log_file if log_file else subprocess.PIPE, text=True)
+    finally:
+        if log_file is not None:
+            log_file.close()  # the child holds its own copy
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
         line = process.stdout.readline()
@@ -52,9 +62,19 @@ def start_server(scenario: str | Path | None = None, timeout: float = 180.0):
             break
         found = re.search(r"http://127\.0\.0\.1:\d+/", line)
         if found:
+            if log is None:  # nobody reads the log: never let a full pipe stop the server
+                threading.Thread(target=_drain, args=(process.stderr,), daemon=True).start()
+            threading.Thread(target=_drain, args=(process.stdout,), daemon=True).start()
             return process, found.group(0)
     process.kill()
-    raise RuntimeError(f"pamsim app did not start: {process.stderr.read()[-2000:]}")
+    text = Path(log).read_text(encoding="utf-8") if log is not None else process.stderr.read()
+    raise RuntimeError(f"pamsim app did not start: {text[-2000:]}")
+
+
+def _drain(stream) -> None:
+    """Read a child's output to its end, discarding it."""
+    for _ in iter(stream.readline, ""):
+        pass
 
 
 def chromium(download_dir: str | Path, width: int = 1500, height: int = 1150):
@@ -110,6 +130,15 @@ class PageDriver:
             return line ? line.innerText : "";
         """) or ""
 
+    def warnings(self) -> list[str]:
+        """The warnings of the run on show, one per line, as the status area shows them."""
+        text = self.script(FIND_VIEW + """
+            const root = view.el.shadowRoot || view.el;
+            const box = root.querySelector(".warnings");
+            return box ? box.innerText : "";
+        """, "summary") or ""
+        return [line for line in text.splitlines() if line.strip()]
+
     def run_number(self) -> int:
         """Number of the run on show (0 before the first)."""
         found = re.search(r"Run (\d+):", self.status())
@@ -136,9 +165,12 @@ class PageDriver:
         raise TimeoutError(f"{name} stayed empty; status: {self.status()!r}")
 
     def text(self, name: str) -> str:
-        """The text a Div shows (markup removed), '' when hidden."""
-        return self.script(FIND_VIEW + """
-            if (!model.visible) { return ""; }
+        """The text a Div shows (markup removed), '' when hidden or not made (a control's
+        message is made when it first has one)."""
+        return self.script("""
+            const model = Bokeh.documents[0].get_model_by_name(arguments[0]);
+            if (model == null || !model.visible) { return ""; }
+            const view = Bokeh.index.find_one(model);
             const root = view.el.shadowRoot || view.el;
             return [...root.children].filter((e) => e.tagName != "STYLE")
                 .map((e) => e.innerText).join(" ");

@@ -1,45 +1,67 @@
-"""The Bokeh document of one browser tab: controls, plots, metrics, downloads.
+"""The Bokeh document of one browser tab: controls, plots, status, metrics, downloads.
 
 Every control writes one scenario field into the tab's :class:`~pamsim.app.session.Session`;
-the session validates and simulates on the server, and the page draws what it returns.
-A bad value (out of range, empty, a combination the model rejects) is shown as the
-message ``pamsim check`` or ``pamsim run`` would print, under the control it is about,
-and the plots keep the last valid run.
+the session validates and simulates, and the page draws what it returns. A bad value (out of
+range, empty, a combination the model rejects) is shown as the message ``pamsim check`` or
+``pamsim run`` would print, under the control it is about, and the plots keep the last valid
+run; the warnings ``pamsim run`` prints for a run (a reference beyond reach, a saturated
+valve, an oscillating loop) are shown in the status area with it.
+
+Served (:mod:`pamsim.app.server`), a tab never simulates on the event loop that serves every
+tab: its runs go to the server's pool of worker threads (:class:`~pamsim.app.runs.RunPool`),
+at most one at a time per tab, and a run takes the tab's newest values when it starts, so that
+values superseded while it waited are never run (a dragged slider is never more than one run
+behind). A new tab opens with the run of the server's scenario made when the server started.
+A document built without a pool (a script, the tests) simulates in place.
+
+A number box sends its value when it is committed (Enter, or leaving the box), not while it
+is being typed: deleting one digit of ``300`` runs nothing until the new value is entered.
 
 Models carry names, so that scripts can find them (``Bokeh.documents[0].get_model_by_name``):
 ``current`` and ``pinned`` (the plotted data, columns
 :data:`~pamsim.app.session.PLOT_COLUMNS`, thinned by :func:`~pamsim.app.session.plot_data`),
 ``line:<column>`` (the current run's line of each column),
-``summary`` (status line and metrics), ``download``,
+``summary`` (status line, warnings and metrics), ``download``,
 ``input:<path>`` and ``slider:<path>`` for each number (``path`` a dotted scenario field
 such as ``controller.kp_per_rad``, ``controller.pid.kp_per_rad`` or
 ``disturbances.torque.torque_Nm``), ``input:<path>`` for each choice
-(``plant.valve.layout``, ``disturbances.torque.kind``), ``error:<path>`` and
-``error:general``, ``reference_kind``, ``controller_kind`` (the gain rows are made anew
-for the chosen kind's fields), and the buttons ``pin``, ``unpin``,
-``download_toml``, ``download_csv``, ``download_png``.
+(``plant.valve.layout``, ``disturbances.torque.kind``), ``heading:<section>`` for the heading
+of each disturbance (``heading:disturbances.payload``), ``error:<path>`` and
+``error:general`` (made when they first have a message), ``reference_kind``,
+``controller_kind`` (the gain rows are made anew for the chosen kind's fields), and the
+buttons ``pin``, ``unpin``, ``download_toml``, ``download_csv``, ``download_png``. A control
+is made when it is first shown: the fields of another reference shape, static law or torque
+disturbance join the document when that one is chosen.
 """
 from __future__ import annotations
 
 import asyncio
 import base64
 import html
-import logging
 import math
-from concurrent.futures import ThreadPoolExecutor
 from contextlib import contextmanager
 from functools import partial
 
-import numpy as np
 from bokeh.document import Document, without_document_lock
 from bokeh.events import RangesUpdate
 from bokeh.layouts import column, gridplot, row
 from bokeh.models import (
+    AllLabels,
+    BasicTicker,
+    BasicTickFormatter,
     Button,
+    CDSView,
     ColumnDataSource,
     CustomJS,
     DataRange1d,
     Div,
+    GlyphRenderer,
+    Grid,
+    GridBox,
+    Legend,
+    LegendItem,
+    Line,
+    LinearAxis,
     NumericInput,
     Range1d,
     Select,
@@ -49,6 +71,7 @@ from bokeh.plotting import figure
 
 from pamsim.app.controls import (
     CONTROLLERS,
+    DISTURBANCE_SECTIONS,
     LAW_FIELDS,
     LAYOUT_PATH,
     REFERENCE_KINDS,
@@ -67,24 +90,18 @@ from pamsim.app.controls import (
     reference_fields,
     simulation_controls,
 )
+from pamsim.app.runs import Latest, RunPool, compute_run
 from pamsim.app.session import (
     PANELS,
     PINNED_COLOUR,
     PLOT_COLUMNS,
     Outcome,
     Session,
-    plot_columns,
     plot_data,
     problem_target,
 )
 from pamsim.app.summary import SummaryBox
 from pamsim.scenarios import Scenario
-
-log = logging.getLogger(__name__)
-
-#: The thread simulations run on, one for every tab of the server: the compiled loop holds the
-#: interpreter while it runs, so more threads would not run more at once.
-_WORKER = ThreadPoolExecutor(max_workers=1, thread_name_prefix="pamsim-app")
 
 ERROR_STYLE = {"color": "#b00020", "font-size": "12px", "white-space": "pre-wrap"}
 CONTROLS_WIDTH = 470
@@ -112,9 +129,11 @@ link.click();
 setTimeout(() => { URL.revokeObjectURL(url); link.remove(); }, 1000);
 """
 
-# Runs in the browser when a legend entry is clicked: its line shows or hides with it.
+# Runs in the browser when a legend entry (a look-alike line named ``legend:<column>``) is
+# clicked: the line of that column shows or hides with it.
 LEGEND_JS = """
-cb_obj.document.get_model_by_name("line:%(name)s").visible = cb_obj.visible;
+const column = cb_obj.name.slice("legend:".length);
+cb_obj.document.get_model_by_name("line:" + column).visible = cb_obj.visible;
 """
 
 
@@ -126,7 +145,12 @@ def _number(value):
 
 
 class NumberRow:
-    """A slider and a number box for one scenario field, its unit, range and message."""
+    """A slider and a number box for one scenario field, its unit and range; its message
+    (``error``) is made when it first has one.
+
+    The box sends its value when it is committed (Enter, or leaving the box), never a
+    half-typed one; the slider sends each step.
+    """
 
     def __init__(self, page: Page, control: NumberControl, value):
         self.page, self.control = page, control
@@ -141,11 +165,14 @@ class NumberRow:
         self.input = NumericInput(value=value, mode="int" if control.integer else "float",
                                   width=95, name=f"input:{path}",
                                   description=f"{control.description}; allowed {control.allowed}")
-        self.error = Div(text="", visible=False, width=CONTROLS_WIDTH - 20, styles=ERROR_STYLE,
-                         name=f"error:{path}")
+        self.error: Div | None = None
         self.slider.on_change("value", self._slid)
         self.input.on_change("value", self._typed)
-        self.layout = column(row(self.label, self.slider, self.input), self.error)
+        self.cells = (self.label, self.slider, self.input)  # one line of the controls' grid
+
+    @property
+    def path(self) -> str:
+        return self.control.path
 
     def update(self, control: NumberControl, value) -> None:
         """Show ``control`` (same field, maybe another parameter set's bounds) at ``value``."""
@@ -154,7 +181,7 @@ class NumberRow:
             self.label.text = _label(control)
             self.slider.update(start=control.slider_start, end=control.slider_end,
                                step=control.step, value=self._on_slider_scale(value))
-            self.input.update(low=control.low, high=control.high, value=value)
+            self.input.value = value
 
     def _on_slider_scale(self, value) -> float:
         c = self.control
@@ -186,7 +213,8 @@ class NumberRow:
 
 
 class ChoiceRow:
-    """A drop-down for a field with named options (``Literal`` or bool), e.g. interpolation."""
+    """A drop-down for a field with named options (``Literal`` or bool), e.g. interpolation;
+    its message (``error``) is made when it first has one."""
 
     def __init__(self, page: Page, path: str, title: str, options: tuple[str, ...], value):
         self.page, self.path = page, path
@@ -194,10 +222,15 @@ class ChoiceRow:
         shown = ("true" if value else "false") if self.is_bool else str(value)
         self.select = Select(title=title, value=shown, options=list(options), width=200,
                              name=f"input:{path}")
-        self.error = Div(text="", visible=False, width=CONTROLS_WIDTH - 20, styles=ERROR_STYLE,
-                         name=f"error:{path}")
+        self.error: Div | None = None
         self.select.on_change("value", self._chosen)
-        self.layout = column(self.select, self.error)
+        self.cells = (self.select,)
+
+    @property
+    def value(self):
+        """The value shown, as the scenario holds it."""
+        shown = self.select.value
+        return (shown == "true") if self.is_bool and shown in ("true", "false") else shown
 
     def update(self, value) -> None:
         """Show ``value``."""
@@ -212,19 +245,37 @@ class ChoiceRow:
 
 
 class Page:
-    """The document of one tab, bound to its own :class:`Session`."""
+    """The document of one tab, bound to its own :class:`Session`.
 
-    def __init__(self, doc: Document, scenario: Scenario):
-        self.doc, self.session = doc, Session(scenario)
+    Parameters
+    ----------
+    doc : Document
+        The tab's document, filled here.
+    scenario : Scenario
+        Where the tab starts.
+    runs : RunPool or None
+        The server's worker threads, to which the tab's runs go; None: runs happen in place.
+    start : (Outcome, dict) or None
+        The run of ``scenario`` already made (:func:`~pamsim.app.runs.start_run`), shown at
+        once; None: the tab makes its first run itself.
+    """
+
+    def __init__(self, doc: Document, scenario: Scenario, runs: RunPool | None = None,
+                 start: tuple[Outcome, dict | None] | None = None):
+        self.doc, self.session, self.runs = doc, Session(scenario), runs
         self.syncing = False
-        self._busy = self._dirty = False
+        self._busy = False
+        self._latest = Latest()
+        self._served = doc.session_context is not None
+        self._closed = False
+        doc.on_session_destroyed(self._session_destroyed)
         self._redraw_scheduled = False
         self.rows: dict[str, NumberRow | ChoiceRow] = {}
+        self._shown: list[NumberRow | ChoiceRow] = []
         # the plotted data, thinned to what the plots can show (plot_data); the full signals
-        # stay here, for a zoom to show every sample of its window
-        self.sources = {which: ColumnDataSource(data={name: [] for name in PLOT_COLUMNS},
-                                                name=which)
-                        for which in ("current", "pinned")}
+        # stay here, for a zoom to show every sample of its window. The pinned run's source
+        # and lines are made at the first pin.
+        self.sources = {"current": _plot_source("current")}
         self.signals: dict[str, dict | None] = {"current": None, "pinned": None}
         self.window: tuple[float, float] | None = None
         self.download = ColumnDataSource(
@@ -234,11 +285,10 @@ class Page:
                                                     code=DOWNLOAD_JS))
         self._downloads = 0
 
-        # status line and metrics in one box of fixed size, whose texts change in place
-        self.summary = SummaryBox("summary", width=560, height=175)
+        # status line, warnings and metrics in one box of fixed size, whose texts change in place
+        self.summary = SummaryBox("summary", width=560, height=240)
         self._status, self._stale = "", False
-        self.general_error = Div(text="", visible=False, width=CONTROLS_WIDTH - 20,
-                                 styles=ERROR_STYLE, name="error:general")
+        self.general_error: Div | None = None
         self.reference_kind = Select(title="reference", value=self.session.reference_kind,
                                      options=list(self.session.reference_kinds), width=200,
                                      name="reference_kind")
@@ -247,25 +297,17 @@ class Page:
                                       options=[(k, c.label) for k, c in CONTROLLERS.items()],
                                       width=CONTROLS_WIDTH - 20, name="controller_kind")
         self.controller_kind.on_change("value", self._controller_chosen)
-        self.reference_box = column()
-        self.controller_box = column()
-        self._build_reference_rows()
+        self._headings = {name: _heading(name) for name in (
+            "Reference", "Plant", "Controller", "Disturbances",
+            "Controller's model of the plant", "Run")}
+        self._subheadings = {section: _subheading(section, model)
+                             for section, model in DISTURBANCE_SECTIONS}
+        self._controller_rows: list[NumberRow] = []
         self._build_controller_rows()
-        plant_rows = [self._number_row(c, self.session.value(c.path))
-                      for c in plant_controls(self.session.data)]
-        plant_rows.append(self._choice_row(STATIC_LAW_PATH, "static force law"))
-        plant_rows += [self._number_row(c, self.session.value(c.path))
-                       for c in law_controls(self.session.data)]
-        self._show_law_rows()
-        plant_rows.append(self._choice_row(LAYOUT_PATH, "valve layout"))
-        disturbance_rows = [self._choice_row("disturbances.torque.kind", "torque disturbance")]
-        disturbance_rows += [self._number_row(c, self.session.value(c.path))
-                             for c in disturbance_controls(self.session.data)]
-        model_rows = [self._number_row(c, self.session.value(c.path))
-                      for c in model_controls(self.session.data)]
-        self._show_torque_rows()
-        run_rows = [self._number_row(c, self.session.value(c.path))
-                    for c in simulation_controls(self.session.data)]
+        # one grid for every control (label, slider, number box; headings and messages across
+        # the three): a row of its own per control would be one more model each
+        self.controls = GridBox(width=CONTROLS_WIDTH, spacing=(2, 5))
+        self._show_controls()
 
         buttons = [("pin", "Pin this run", self._pin), ("unpin", "Clear pin", self._unpin),
                    ("download_toml", "Scenario (TOML)", self._download_toml),
@@ -283,102 +325,146 @@ class Page:
         header = Div(text=f"<h2 style='margin:4px 0'>pamsim: knee driven by two pneumatic "
                           f"muscles</h2><div style='color:#444'>{about}. Every change re-runs "
                           "the simulation on this computer.</div>", sizing_mode="stretch_width")
-        controls = column(
-            self.general_error,
-            _heading("Reference"), self.reference_kind, self.reference_box,
-            _heading("Plant"), *[r.layout for r in plant_rows],
-            _heading("Controller"), self.controller_kind, self.controller_box,
-            _heading("Disturbances"), *[r.layout for r in disturbance_rows],
-            _heading("Controller's model of the plant"), *[r.layout for r in model_rows],
-            _heading("Run"), *[r.layout for r in run_rows],
-            width=CONTROLS_WIDTH)
         plots = self._plots()
         results = column(row(self.summary.model, column(*button_models)), plots,
                          sizing_mode="stretch_width")
-        doc.add_root(column(header, row(controls, results, sizing_mode="stretch_width"),
-                            sizing_mode="stretch_width"))
-        doc.add_root(self.download)  # not drawn: carries files to the browser
+        # the first run shown before the models join the document, which then takes them in
+        # one pass (each change to a model in a document, and each root added, costs a walk
+        # over its models)
+        if start is not None:
+            self._show_outcome(*start)
+        elif runs is None:
+            self._evaluate()
+        else:
+            self._show_summary()
+        with doc.models.freeze():
+            doc.add_root(column(header, row(self.controls, results,
+                                            sizing_mode="stretch_width"),
+                                sizing_mode="stretch_width"))
+            doc.add_root(self.download)  # not drawn: carries files to the browser
         doc.title = f"pamsim app: {scenario.name}"
-        self._evaluate()
+        if start is None and runs is not None:
+            self._schedule()
 
     # controls
 
-    def _number_row(self, control: NumberControl, value) -> NumberRow:
-        number_row = NumberRow(self, control, value)
-        self.rows[control.path] = number_row
+    def _number_row(self, control: NumberControl) -> NumberRow:
+        """The row of ``control``'s field, made when first asked for, at the session's value.
+
+        A row already on show keeps its slider's span unless its bounds or its value changed
+        (another reference shape's values); one shown again takes ``control``'s span.
+        """
+        value = self.session.value(control.path)
+        number_row = self.rows.get(control.path)
+        if number_row is None:
+            number_row = self.rows[control.path] = NumberRow(self, control, value)
+        elif (number_row not in self._shown or _bounds(number_row.control) != _bounds(control)
+              or number_row.input.value != value):
+            number_row.update(control, value)
         return number_row
 
-    def _build_reference_rows(self):
-        """One row per field of any reference kind, made once; a kind shows its own."""
-        kinds = self.session.reference_kinds
-        names = list(dict.fromkeys(n for kind in kinds for n in reference_fields(kind)))
-        layouts = []
-        for name in names:
+    def _choice_row(self, path: str, title: str, options=None) -> ChoiceRow:
+        """The drop-down of ``path``, made when first asked for, at the session's value."""
+        choice = self.rows.get(path)
+        if choice is None:
+            if options is None:
+                section, name = path.rsplit(".", 1)
+                options = choices(model_at(section), name)
+            choice = self.rows[path] = ChoiceRow(self, path, title, options,
+                                                 self.session.value(path))
+        elif choice.value != self.session.value(path):
+            choice.update(self.session.value(path))
+        return choice
+
+    def _reference_items(self) -> list:
+        """The rows of the chosen reference shape's fields."""
+        kind = self.session.reference_kind
+        model = REFERENCE_KINDS[kind]
+        numbers = {c.path: c for c in reference_controls(kind, self.session.data)}
+        items = []
+        for name in reference_fields(kind):
             path = f"reference.{name}"
-            kind = next(k for k in kinds if name in reference_fields(k))
-            model = REFERENCE_KINDS[kind]
-            value = self.session.value(path)
-            if value is None:
-                value = model.model_fields[name].default
-            if choices(model, name) is None and model.model_fields[name].annotation is not bool:
-                control = {c.path: c for c in reference_controls(kind, {})}[path]
-                layouts.append(self._number_row(control, value).layout)
+            if path in numbers:
+                items.append(self._number_row(numbers[path]))
             else:
                 options = choices(model, name) or ("false", "true")
-                choice = ChoiceRow(self, path, name, options, value)
-                self.rows[path] = choice
-                layouts.append(choice.layout)
-        self.reference_box.children = layouts
-        self._show_reference_rows()
-
-    def _show_reference_rows(self):
-        kind = self.session.reference_kind
-        shown = set(reference_fields(kind))
-        numbers = {c.path: c for c in reference_controls(kind, self.session.data)}
-        for path, control_row in self.rows.items():
-            if not path.startswith("reference."):
-                continue
-            control_row.layout.visible = path.split(".", 1)[1] in shown
-            if not control_row.layout.visible:
-                continue
-            if isinstance(control_row, NumberRow):
-                control_row.update(numbers[path], self.session.value(path))
-            else:
-                control_row.update(self.session.value(path))
-
-    def _choice_row(self, path: str, title: str) -> ChoiceRow:
-        section, name = path.rsplit(".", 1)
-        choice = ChoiceRow(self, path, title, choices(model_at(section), name),
-                           self.session.value(path))
-        self.rows[path] = choice
-        return choice
+                items.append(self._choice_row(path, name, options))
+        return items
 
     def _build_controller_rows(self):
         """The gain rows of the chosen controller, made anew for its fields at each choice."""
         for path in [p for p in self.rows if p.startswith("controller.")]:
             del self.rows[path]
-        rows = [self._number_row(c, self.session.value(c.path))
-                for c in controller_controls(self.session.controller, self.session.data)]
-        self.controller_box.children = [r.layout for r in rows]
+        self._controller_rows = [self._number_row(c) for c in
+                                 controller_controls(self.session.controller, self.session.data)]
 
-    def _show_law_rows(self):
-        """Only the coefficients the chosen static law reads, at the session's values."""
-        section = STATIC_LAW_PATH.rsplit(".", 1)[0]
-        used = law_fields_used(self.session.value(STATIC_LAW_PATH))
+    def _plant_items(self) -> list:
+        """Plant rows, the static law and only the coefficients it reads, the valve layout."""
         data = self.session.data
-        controls = {c.path: c for c in law_controls(data) + plant_controls(data)}
-        for name in LAW_FIELDS:
-            path = f"{section}.{name}"
-            if path in self.rows:
-                self.rows[path].layout.visible = name in used
-                self.rows[path].update(controls[path], self.session.value(path))
+        used = law_fields_used(self.session.value(STATIC_LAW_PATH))
+        items = [self._number_row(c) for c in plant_controls(data)
+                 if c.path.rsplit(".", 1)[1] not in LAW_FIELDS
+                 or c.path.rsplit(".", 1)[1] in used]
+        items.append(self._choice_row(STATIC_LAW_PATH, "static force law"))
+        items += [self._number_row(c) for c in law_controls(data)
+                  if c.path.rsplit(".", 1)[1] in used]
+        items.append(self._choice_row(LAYOUT_PATH, "valve layout"))
+        return items
 
-    def _show_torque_rows(self):
-        """Only the fields the chosen torque disturbance uses."""
+    def _disturbance_items(self) -> list:
+        """Each disturbance under a heading of its own; the torque's fields its kind uses."""
+        controls = disturbance_controls(self.session.data)
         used = TORQUE_FIELDS.get(self.session.value("disturbances.torque.kind"), ())
-        for path, control_row in self.rows.items():
-            if path.startswith("disturbances.torque.") and not path.endswith(".kind"):
-                control_row.layout.visible = path.rsplit(".", 1)[1] in used
+        items = []
+        for section, _ in DISTURBANCE_SECTIONS:
+            items.append(self._subheadings[section])
+            if section == "disturbances.torque":
+                items.append(self._choice_row(f"{section}.kind", "torque disturbance"))
+            items += [self._number_row(c) for c in controls
+                      if c.path.rsplit(".", 1)[0] == section
+                      and (section != "disturbances.torque" or c.path.rsplit(".", 1)[1] in used)]
+        return items
+
+    def _show_controls(self):
+        """Lay the controls out: the rows now shown, each followed by its message if it has one."""
+        h = self._headings
+        items = [h["Reference"], self.reference_kind, *self._reference_items(),
+                 h["Plant"], *self._plant_items(),
+                 h["Controller"], self.controller_kind, *self._controller_rows,
+                 h["Disturbances"], *self._disturbance_items(),
+                 h["Controller's model of the plant"],
+                 *[self._number_row(c) for c in model_controls(self.session.data)],
+                 h["Run"], *[self._number_row(c) for c in simulation_controls(self.session.data)]]
+        self._shown = [item for item in items if isinstance(item, (NumberRow, ChoiceRow))]
+        self._layout_controls(items)
+
+    def _layout_controls(self, items=None):
+        """Place ``items`` (default: those placed last) in the grid, one line each, a control's
+        message on the line under it."""
+        if items is None:
+            items = self._items
+        self._items = items
+        lines = [self.general_error] if self.general_error is not None else []
+        for item in items:
+            if isinstance(item, (NumberRow, ChoiceRow)):
+                lines.append(item.cells)
+                if item.error is not None:
+                    lines.append(item.error)
+            else:
+                lines.append(item)
+        children = []
+        for line, cells in enumerate(lines):
+            if isinstance(cells, tuple) and len(cells) > 1:
+                children += [(cell, line, k) for k, cell in enumerate(cells)]
+            else:
+                cell = cells[0] if isinstance(cells, tuple) else cells
+                children.append((cell, line, 0, 1, 3))
+        if children != list(self.controls.children):
+            self.controls.children = children
+
+    def shown(self, path: str) -> bool:
+        """Whether the control of scenario field ``path`` is on the page now."""
+        return any(r.path == path for r in self._shown)
 
     @contextmanager
     def sync(self):
@@ -390,17 +476,15 @@ class Page:
             self.syncing = False
 
     def changed(self, path: str, value):
-        """A control changed: record it and simulate on the next tick (changes coalesce)."""
+        """A control changed: record it and simulate soon (changes coalesce)."""
         try:
             self.session.set_value(path, value)
         except ValueError as error:
             self._show_problems([str(error)])
             self._show_summary()
             return
-        if path == "disturbances.torque.kind":
-            self._show_torque_rows()
-        if path == STATIC_LAW_PATH:
-            self._show_law_rows()
+        if path in ("disturbances.torque.kind", STATIC_LAW_PATH):
+            self._show_controls()
         self._schedule()
 
     def _reference_kind_chosen(self, attr, old, new):
@@ -410,7 +494,7 @@ class Page:
             self._show_problems([str(error)])
             self._show_summary()
             return
-        self._show_reference_rows()
+        self._show_controls()
         self._schedule()
 
     def _controller_chosen(self, attr, old, new):
@@ -421,41 +505,59 @@ class Page:
             self._show_summary()
             return
         self._build_controller_rows()
+        self._show_controls()
         self._schedule()
 
-    def _schedule(self):
-        """Simulate the edited scenario soon: at once if no run is going, else right after it.
+    # runs
 
-        Runs go to a worker thread, so that the server keeps reading the browser's messages
-        meanwhile; changes that arrive during a run make one more run, with the latest values
-        (a dragged slider is never more than one run behind).
+    def _schedule(self):
+        """Simulate the edited scenario soon, in the server's pool.
+
+        The values wait in :attr:`_latest` for the tab's next run, which takes the newest
+        when it starts; a tab has one run in the pool at most, and changes made meanwhile
+        make one more run after it, with the newest values.
         """
-        self._dirty = True
+        self._latest.put(self.session.snapshot())
         if not self._busy:
             self._busy = True
             self.doc.add_next_tick_callback(self._run_in_worker)
 
     @without_document_lock
     async def _run_in_worker(self):
-        # the scenario as it is now, taken before the first await: the callbacks that change
-        # it run on this same event loop, none of them in between
-        self._dirty = False
-        snapshot = self.session.snapshot()
-        computed = await asyncio.wrap_future(_WORKER.submit(_compute, snapshot))
-        self.doc.add_next_tick_callback(partial(self._finish_run, computed))
+        if self.runs is None:  # a document without a server's pool: run here
+            computed = self._take_and_compute()
+        else:
+            computed = await asyncio.wrap_future(self.runs.submit(self._take_and_compute))
+        if self._alive():  # a tab closed meanwhile has no document to show it in
+            self.doc.add_next_tick_callback(partial(self._finish_run, computed))
+
+    def _take_and_compute(self):
+        """The run of the newest values (in a worker thread); None if nothing waits."""
+        data = self._latest.take()
+        if data is None or not self._alive():
+            return None
+        return compute_run(data)
 
     def _finish_run(self, computed):
-        self._show_outcome(*computed)
-        if self._dirty:
+        if computed is not None:
+            self._show_outcome(*computed)
+        if self._latest.waiting:
             self.doc.add_next_tick_callback(self._run_in_worker)
         else:
             self._busy = False
 
-    # runs
+    def _alive(self) -> bool:
+        """Whether the tab's session still exists (always, for a document not served)."""
+        return not self._closed and (not self._served or self.doc.session_context is not None)
+
+    def _session_destroyed(self, session_context):
+        self._closed = True
+        self._latest.take()  # what waited will never be shown
 
     def _evaluate(self):
         """Simulate the edited scenario here and now, and show it."""
-        self._show_outcome(*_compute(self.session.snapshot()))
+        self._latest.take()
+        self._show_outcome(*compute_run(self.session.snapshot()))
 
     def _show_outcome(self, outcome: Outcome, columns: dict | None):
         outcome = self.session.accept(outcome)
@@ -473,17 +575,31 @@ class Page:
         self._show_summary()
 
     def _show_problems(self, problems: list[str]):
+        shown = {r.path: r for r in self._shown}
         by_target: dict[str | None, list[str]] = {}
         for problem in problems:
-            by_target.setdefault(problem_target(problem, self.rows), []).append(problem)
-        for path, control_row in self.rows.items():
-            _set_message(control_row.error, by_target.get(path, []))
-        _set_message(self.general_error, by_target.get(None, []))
+            by_target.setdefault(problem_target(problem, shown), []).append(problem)
+        relayout = False
+        for control_row in self.rows.values():
+            lines = by_target.get(control_row.path, []) if control_row.path in shown else []
+            if lines and control_row.error is None:
+                control_row.error = _message_div(f"error:{control_row.path}")
+                relayout = True
+            if control_row.error is not None:
+                _set_message(control_row.error, lines)
+        general = by_target.get(None, [])
+        if general and self.general_error is None:
+            self.general_error = _message_div("error:general")
+            relayout = True
+        if self.general_error is not None:
+            _set_message(self.general_error, general)
+        if relayout:
+            self._layout_controls()
         run = self.session.current
         self._stale = bool(problems)
         if problems:
-            shown = f"the plots show run {run.number}" if run else "nothing to plot yet"
-            self._status = f"Not run: {len(problems)} problem(s) in the scenario; {shown}."
+            shown_run = f"the plots show run {run.number}" if run else "nothing to plot yet"
+            self._status = f"Not run: {len(problems)} problem(s) in the scenario; {shown_run}."
         elif run is not None:
             s = run.scenario.simulation
             self._status = (f"Run {run.number}: {s.duration_s:g} s simulated in "
@@ -491,51 +607,85 @@ class Page:
                             f"{1e3 * s.time_step_s:g} ms).")
 
     def _show_summary(self):
-        """The status line over the metrics table (greyed while the scenario is invalid)."""
-        self.summary.show(self._status, self._stale, self.session.current, self.session.pinned)
+        """The status line and warnings over the metrics table (greyed while the scenario is
+        invalid)."""
+        status = self._status
+        if not status and self.session.current is None:
+            status = "Simulating..."
+        self.summary.show(status, self._stale, self.session.current, self.session.pinned)
 
     # plots
 
     def _plots(self):
-        figures = []
-        self.pinned_renderers = []
+        self._figures = []
+        self._pinned_renderers: list[GlyphRenderer] = []
         # one time axis for all plots, set by the server: an auto-ranging axis would be
         # recomputed over every line each time one of them changes
         self.x_range = Range1d(0.0, 1.0, reset_start=0.0, reset_end=1.0)
         # BokehJS rebuilds a legend (its elements and a canvas per entry) whenever anything
         # its entries reach changes, the data of their lines included: the entries stand for
         # look-alike lines of one undrawn point, and a click on one hides the real line with it
-        no_data = ColumnDataSource(data={name: np.full(1, np.nan) for name in PLOT_COLUMNS})
+        no_data = ColumnDataSource(data={name: [math.nan] for name in PLOT_COLUMNS})
+        self._views = {"current": CDSView(), "legend": CDSView()}
+        legend_js = CustomJS(code=LEGEND_JS)
+        # the axes' tick positions, labels and formats: one of each for every axis
+        ticks = {"ticker": BasicTicker(), "formatter": BasicTickFormatter(),
+                 "major_label_policy": AllLabels()}
         for ylabel, lines in PANELS:
             # the value axis fits the lines in the browser; its bounds are not sent back to
             # the server, which has no use for them (five messages less per run)
-            fig = figure(height=175, sizing_mode="stretch_width", y_axis_label=ylabel,
+            fig = figure(height=175, sizing_mode="stretch_width",
                          tools="xpan,xwheel_zoom,box_zoom,reset", toolbar_location="right",
-                         x_range=self.x_range, y_range=DataRange1d(syncable=False))
+                         x_range=self.x_range, y_range=DataRange1d(syncable=False), title=None,
+                         x_axis_type=None, y_axis_type=None)
+            fig.add_layout(LinearAxis(**ticks), "below")
+            fig.add_layout(LinearAxis(axis_label=ylabel, **ticks), "left")
+            fig.add_layout(Grid(dimension=0, ticker=ticks["ticker"]))
+            fig.add_layout(Grid(dimension=1, ticker=ticks["ticker"]))
+            items = []
             for column_name, label, colour in lines:
-                pinned = fig.line("time_s", column_name, source=self.sources["pinned"],
-                                  line_dash="dashed", color=PINNED_COLOUR, line_width=LINE_WIDTH,
-                                  visible=False)
-                self.pinned_renderers.append(pinned)
-                line = {"color": colour, "line_width": LINE_WIDTH}
-                fig.line("time_s", column_name, source=self.sources["current"],
-                         name=f"line:{column_name}", **line)
-                entry = fig.line("time_s", column_name, source=no_data, legend_label=label,
-                                 **line)
-                # found by name, not referenced: a reference would tie the legend to the data
-                entry.js_on_change("visible", CustomJS(code=LEGEND_JS % {"name": column_name}))
-            fig.legend.location = "top_right"
-            fig.legend.click_policy = "hide"
-            fig.legend.label_text_font_size = "10px"
-            fig.legend.background_fill_alpha = 0.6
+                fig.renderers.append(self._line(self.sources["current"], self._views["current"],
+                                                column_name, colour, name=f"line:{column_name}"))
+                entry = self._line(no_data, self._views["legend"], column_name, colour,
+                                   name=f"legend:{column_name}")
+                fig.renderers.append(entry)
+                entry.js_on_change("visible", legend_js)
+                items.append(LegendItem(label=label, renderers=[entry]))
+            fig.add_layout(Legend(items=items, location="top_right", click_policy="hide",
+                                  label_text_font_size="10px", background_fill_alpha=0.6))
             fig.on_event(RangesUpdate, self._zoomed)
-            figures.append(fig)
+            self._figures.append((fig, lines))
+        figures = [f for f, _ in self._figures]
         figures[-1].xaxis.axis_label = "time [s]"
         return gridplot([[f] for f in figures], sizing_mode="stretch_width",
                         toolbar_location="right", merge_tools=True)
 
+    @staticmethod
+    def _line(source, view, column_name: str, colour: str, name: str | None = None,
+              dash: str = "solid") -> GlyphRenderer:
+        """A line of ``column_name`` against time: the glyph alone (nothing on the page is
+        selected or muted, so the renderer needs no other glyphs; the browser makes its own
+        if ever asked), sharing its source's view with the source's other lines."""
+        return GlyphRenderer(data_source=source, view=view, name=name,
+                             glyph=Line(x="time_s", y=column_name, line_color=colour,
+                                        line_width=LINE_WIDTH, line_dash=dash))
+
+    def _pinned_lines(self, visible: bool):
+        """Show or hide the pinned run's lines (dashed, grey, behind), made at the first pin."""
+        if not self._pinned_renderers and visible:
+            view = CDSView()
+            for fig, lines in self._figures:
+                made = [self._line(self.sources["pinned"], view, column_name, PINNED_COLOUR,
+                                   dash="dashed") for column_name, _, _ in lines]
+                self._pinned_renderers += made
+                fig.renderers = made + list(fig.renderers)
+        for renderer in self._pinned_renderers:
+            renderer.visible = visible
+
     def _draw(self, which: str):
         """Send the lines of ``current`` or ``pinned`` for the visible window."""
+        if which not in self.sources:  # nothing pinned yet
+            return
         signals = self.signals[which]
         if signals is None:
             self.sources[which].data = {name: [] for name in PLOT_COLUMNS}
@@ -560,7 +710,8 @@ class Page:
     def _redraw(self):
         self._redraw_scheduled = False
         self._draw("current")
-        self._draw("pinned")
+        if self.signals["pinned"] is not None:
+            self._draw("pinned")
 
     # buttons
 
@@ -568,17 +719,16 @@ class Page:
         if self.session.pin() is None:
             return
         self.signals["pinned"] = self.signals["current"]
+        self.sources.setdefault("pinned", _plot_source("pinned"))
         self._draw("pinned")
-        for renderer in self.pinned_renderers:
-            renderer.visible = True
+        self._pinned_lines(True)
         self._show_summary()
 
     def _unpin(self):
         self.session.unpin()
         self.signals["pinned"] = None
         self._draw("pinned")
-        for renderer in self.pinned_renderers:
-            renderer.visible = False
+        self._pinned_lines(False)
         self._show_summary()
 
     def _send(self, filename: str, mime: str, content: str | bytes):
@@ -608,14 +758,8 @@ class Page:
         self._download(self.session.figure_png, "image/png")
 
 
-def _compute(data: dict) -> tuple[Outcome, dict | None]:
-    """A run of scenario dict ``data`` and its plotted signals (in the worker thread)."""
-    try:
-        outcome = Session.compute(data)
-        return outcome, (plot_columns(outcome.run.result) if outcome.run else None)
-    except Exception as error:  # a defect of pamsim: say so, keep the page alive
-        log.exception("pamsim app: evaluation failed")
-        return Outcome(None, [f"internal error ({type(error).__name__}): {error}"]), None
+def _plot_source(name: str) -> ColumnDataSource:
+    return ColumnDataSource(data={column_name: [] for column_name in PLOT_COLUMNS}, name=name)
 
 
 def _label(control: NumberControl) -> str:
@@ -623,17 +767,37 @@ def _label(control: NumberControl) -> str:
             f"allowed {html.escape(control.allowed)}</span>")
 
 
+def _bounds(control: NumberControl) -> tuple:
+    return (control.low, control.low_open, control.high, control.high_open, control.unit)
+
+
 def _heading(text: str) -> Div:
     return Div(text=f"<h3 style='margin:10px 0 2px 0'>{html.escape(text)}</h3>")
+
+
+def _subheading(section: str, model) -> Div:
+    """The heading of one disturbance: its scenario table and what it does (the first line
+    of its parameter set's docstring), e.g. ``[disturbances.payload]: The payload at the end
+    of the shank changes during the run.``"""
+    summary = (model.__doc__ or "").strip().splitlines()[0].replace("``", "").rstrip(".")
+    return Div(text=f"<div style='margin:6px 0 0 0;font-size:12px'><b>[{html.escape(section)}]"
+                    f"</b> <span style='color:#555'>{html.escape(summary)}</span></div>",
+               width=CONTROLS_WIDTH - 20, name=f"heading:{section}")
+
+
+def _message_div(name: str) -> Div:
+    return Div(text="", visible=False, width=CONTROLS_WIDTH - 20, styles=ERROR_STYLE, name=name)
 
 
 def _set_message(div: Div, lines: list[str]):
     text = "<br>".join(html.escape(line) for line in lines)
     if div.text != text:
         div.text = text
-    div.visible = bool(lines)
+    if div.visible != bool(lines):
+        div.visible = bool(lines)
 
 
-def build_document(doc: Document, scenario: Scenario) -> Page:
-    """Fill ``doc`` (a new tab's document) with the page for ``scenario``."""
-    return Page(doc, scenario)
+def build_document(doc: Document, scenario: Scenario, runs: RunPool | None = None,
+                   start: tuple[Outcome, dict | None] | None = None) -> Page:
+    """Fill ``doc`` (a new tab's document) with the page for ``scenario``; see :class:`Page`."""
+    return Page(doc, scenario, runs, start)

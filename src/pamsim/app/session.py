@@ -49,7 +49,8 @@ MAX_STEPS = 2_000_000
 
 @dataclass(frozen=True)
 class Run:
-    """A finished run: the validated scenario, its result, metrics and air use."""
+    """A finished run: the validated scenario, its result, metrics, air use and the warnings
+    ``pamsim run`` prints for it (:func:`run_warnings`)."""
 
     number: int
     scenario: Scenario
@@ -57,6 +58,16 @@ class Run:
     metrics: TrackingMetrics
     air: AirUse
     seconds: float  # wall time of validation and simulation [s]
+    warnings: tuple[str, ...] = ()
+
+
+def run_warnings(scenario: Scenario, result: SimulationResult) -> list[str]:
+    """The warnings ``pamsim run`` prints for ``scenario`` and its ``result``, in its words and
+    order: a reference beyond the joint's reach, then the loop's health (valve saturation,
+    oscillation), from :mod:`pamsim.diagnostics`."""
+    from pamsim.diagnostics import loop_health, reference_warnings
+
+    return reference_warnings(scenario) + loop_health(result, scenario.controller).warnings()
 
 
 @dataclass(frozen=True)
@@ -289,8 +300,9 @@ class Session:
             metrics = result.metrics()
         except (SimulationError, ValueError) as error:
             return Outcome(None, [str(error)])
-        return Outcome(Run(0, scenario, result, metrics, air_use(result),
-                           time.perf_counter() - started))
+        seconds = time.perf_counter() - started
+        return Outcome(Run(0, scenario, result, metrics, air_use(result), seconds,
+                           tuple(run_warnings(scenario, result))))
 
     def accept(self, outcome: Outcome) -> Outcome:
         """Make a computed run the :attr:`current` one, numbered; problems pass through."""
