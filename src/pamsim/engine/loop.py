@@ -94,7 +94,7 @@ def control_instant(i, t, x, p_live, model, reference, gains, controller_state, 
             applied[k] = history[source, k]
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, nogil=True, error_model="numpy")
 def run_loop(x0, p, model, times, steps, dts, a, b, c, reference, gains, controller_state,
              schedule_slots, schedule_values, noise, quantum, delay, pressure_margin, states,
              commands):
@@ -130,6 +130,9 @@ def run_loop(x0, p, model, times, steps, dts, a, b, c, reference, gains, control
         Output: the state at each control instant.
     commands : ndarray (m + 1, N_INPUTS)
         Output: the command applied from each instant on.
+
+    Compiled without the GIL: runs on other threads (a page's workers, a batch's parts)
+    proceed at once.
 
     Returns
     -------
