@@ -633,3 +633,22 @@ def test_without_dask_the_scheduler_option_says_what_to_install(tmp_path, capsys
     err = capsys.readouterr().err
     assert err.startswith("pamsim: ") and "pip install -e '.[dask]'" in err
     assert "Traceback" not in err
+
+
+def test_a_full_disk_while_appending_names_the_results_file():
+    import errno
+
+    from pamsim.studies.sweep.store import _append
+
+    class FullDisk:
+        name = "/somewhere/results.csv"
+
+        def write(self, data):
+            raise OSError(errno.ENOSPC, "No space left on device")
+
+    sweep = parse_sweep(GRID)
+    with pytest.raises(OSError) as error:
+        _append(FullDisk(), sweep, [])
+    assert error.value.errno == errno.ENOSPC
+    assert "cannot append to /somewhere/results.csv" in str(error.value)
+    assert "resumes" in str(error.value)

@@ -169,9 +169,15 @@ def _append(file, sweep: Sweep, rows: list[tuple]) -> None:
         table.append([run, *values, *(_cell(v) for v in (rmse, mae, nrmse, air, saturation)),
                       "" if oscillating is None else bool(oscillating), bool(failed),
                       message])
-    file.write(_csv_text(table).encode("utf-8"))
-    file.flush()
-    os.fsync(file.fileno())
+    try:
+        file.write(_csv_text(table).encode("utf-8"))
+        file.flush()
+        os.fsync(file.fileno())
+    except OSError as error:  # a full disk: name the file, and say what is kept
+        name = getattr(file, "name", RESULTS_FILE)
+        raise OSError(error.errno, f"cannot append to {name}: {error.strerror or error}; the "
+                      "runs written before are kept, and the sweep resumes from them when "
+                      "run again", str(name)) from error
 
 
 def completed_runs(sweep: Sweep, out: str | Path) -> int:
