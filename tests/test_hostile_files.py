@@ -569,3 +569,26 @@ def test_a_real_sigint_during_writes_leaves_no_temporary_file(tmp_path):
         written, _ = child.communicate()
         assert child.returncode == 0 and int(written) >= 0
         assert not partial_files(out), trial
+
+
+def test_a_gait_file_in_radians_is_read_as_opensim_writes_it(tmp_path):
+    """Under ``inDegrees=no`` OpenSim's rotational coordinates are in radians: the same
+    gait written so gives the same reference, to rounding of the written digits."""
+    lines = _shipped_gait().splitlines()
+    names_line = lines.index("endheader") + 1
+    columns = lines[names_line].split()
+    knee = columns.index("knee_angle_r")
+    out = []
+    for i, line in enumerate(lines):
+        if line.strip() == "inDegrees=yes":
+            line = "inDegrees=no"
+        elif i > names_line and line.split():
+            fields = line.split()
+            fields[knee] = repr(math.radians(float(fields[knee])))
+            line = "\t".join(fields)
+        out.append(line)
+    path = tmp_path / "radians.mot"
+    path.write_text("\n".join(out) + "\n", encoding="utf-8")
+    np.testing.assert_allclose(GaitReference(file=str(path)).samples_deg(),
+                               GaitReference().samples_deg(), rtol=1e-12, atol=1e-12)
+    assert np.max(np.abs(GaitReference(file=str(path)).samples_deg())) > 30.0  # in degrees

@@ -182,6 +182,10 @@ def _read_mot(path: str | None, _size: int, _mtime: int, column: str) -> np.ndar
         raise ValueError(f"{where}: column {shown_column}: no row of numbers after the column "
                          "names; an OpenSim .mot file has one row per sample")
     values = np.array(values)
+    # OpenSim writes rotational coordinates in radians under inDegrees=no (its default)
+    header = {line.strip().replace(" ", "").lower() for line in lines[:start]}
+    if "indegrees=no" in header:
+        values = np.degrees(values)
     _check_angles(where, shown_column, values, lambda i: f"line {numbers[i]}")
     return values
 
@@ -204,7 +208,8 @@ class GaitReference(Params):
     The shipped OpenSim table has 51 rows over the normalised cycle 0..1 (every
     2 %); knee flexion is ``-knee_angle_r``. The last row closes the cycle (it is
     the next cycle's first), so the 50 others are held for ``stride_s / 50`` each,
-    and the cycle repeats. A file's angles are in degrees, each within
+    and the cycle repeats. A file's angles are in degrees (or in radians under an
+    ``inDegrees=no`` header, as OpenSim writes them then), each within
     +-:data:`MAX_REFERENCE_DEG` (360 deg, one turn); a file beyond it is refused with
     its line.
     """
