@@ -59,7 +59,9 @@ def external_sources(*modules: str) -> str:
     """A comment line fingerprinting the source of every module given that is not
     pamsim's own (a user's plant or controller), for the rendered text: an edit to
     one renders the kernel anew, and numba, finding its file changed, compiles it
-    again (pamsim's own sources key the whole cache folder instead)."""
+    again (pamsim's own sources key the whole cache folder instead). Modules those
+    import are not followed: what a kernel compiles from a user's helper module is
+    theirs to keep in step (the docs say so)."""
     import hashlib
     import importlib.util
 
