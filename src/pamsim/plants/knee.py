@@ -50,6 +50,7 @@ from pamsim.laws.muscle import braid_coefficients, dynamic_force_from_static, fr
 from pamsim.laws.valve import dead_band_opening, three_way_openings, valve_areas
 from pamsim.params import JointParams, KneeParams, PneumaticParams, ValveParams
 from pamsim.plants import muscle as muscle_block
+from pamsim.plants.inputs import two_commands as inputs_of  # noqa: F401  (bound by the loop)
 from pamsim.plants.layout import Layout
 from pamsim.plants.muscle import static_force as muscle_static_force
 from pamsim.plants.muscle import tondu_lopez_static_force
@@ -501,20 +502,6 @@ FAILURES = {
 }
 
 
-#: The tracked states (the loop's metrics), their factors to display units, and the
-#: reference columns the loop passes the controller (value, rate, acceleration of each).
-TRACKED_STATES = (THETA,)
-TRACKED_SCALES = (TRACKED_SCALE,)
-N_REFERENCE = 3 * len(TRACKED_STATES)
-
-
-@njit(cache=True, error_model="numpy", inline="always")
-def inputs_of(applied):
-    """The plant's input ``u`` from the array of applied commands: a tuple, passed by value
-    so that the compiled step keeps it in registers."""
-    return (applied[0], applied[1])
-
-
 #: What the knee's vectors hold (:class:`pamsim.plants.spec.PlantSpec`).
 SPEC = PlantSpec(
     kind=KIND, module=__name__,
@@ -527,6 +514,10 @@ SPEC = PlantSpec(
     outputs=signals(OUTPUT_NAMES, OUTPUT_UNITS),
     failures=FAILURES, layout=LAYOUT,
     description="the paper's knee: two antagonistic muscles on a pulley")
+#: What the loop reads of the spec: the tracked states, their display scales, the
+#: reference's columns (value, rate, acceleration of each).
+TRACKED_STATES, TRACKED_SCALES = SPEC.tracked_states, SPEC.tracked_scales
+N_REFERENCE = SPEC.n_reference_columns
 
 
 def static_force_gain(plant: KneeParams, theta: float,

@@ -64,6 +64,7 @@ from pamsim.laws.regulator import pilot_rate, regulator_mass_flow, set_pressure
 from pamsim.laws.valve import dead_band_opening, three_way_openings
 from pamsim.params import PneumaticParams, ValveParams
 from pamsim.params.rig import CreepParams, HysteresisParams, RegulatorParams, RigParams
+from pamsim.plants.inputs import two_commands as inputs_of  # noqa: F401  (bound by the loop)
 from pamsim.plants.layout import Layout
 from pamsim.plants.muscle import (
     MUSCLE,
@@ -462,20 +463,6 @@ FAILURES = {
        "flung load; more friction or a lighter drive",
 }
 
-#: The tracked states (the loop's metrics), their factors to display units, and the
-#: reference columns the loop passes the controller (value, rate, acceleration of each).
-TRACKED_STATES = (EPS,)
-TRACKED_SCALES = (TRACKED_SCALE,)
-N_REFERENCE = 3 * len(TRACKED_STATES)
-
-
-@njit(cache=True, error_model="numpy", inline="always")
-def inputs_of(applied):
-    """The plant's input ``u`` from the array of applied commands: a tuple, passed by value
-    so that the compiled step keeps it in registers."""
-    return (applied[0], applied[1])
-
-
 #: What the rig's vectors hold (:class:`pamsim.plants.spec.PlantSpec`).
 SPEC = PlantSpec(
     kind=KIND, module=__name__,
@@ -487,3 +474,7 @@ SPEC = PlantSpec(
     outputs=signals(OUTPUT_NAMES, OUTPUT_UNITS),
     failures=FAILURES, layout=LAYOUT,
     description="one muscle lifting a load, driven by a valve or a pressure regulator")
+#: What the loop reads of the spec: the tracked states, their display scales, the
+#: reference's columns (value, rate, acceleration of each).
+TRACKED_STATES, TRACKED_SCALES = SPEC.tracked_states, SPEC.tracked_scales
+N_REFERENCE = SPEC.n_reference_columns

@@ -108,6 +108,16 @@ class PlantSpec:
         return len(self.measurements)
 
     @property
+    def tracked_states(self) -> tuple[int, ...]:
+        """The tracked coordinates' state indices (the loop's ``TRACKED_STATES``)."""
+        return tuple(t.state for t in self.tracked)
+
+    @property
+    def tracked_scales(self) -> tuple[float, ...]:
+        """Their factors from SI to display units (the loop's ``TRACKED_SCALES``)."""
+        return tuple(t.display_scale for t in self.tracked)
+
+    @property
     def n_reference_columns(self) -> int:
         """Columns of the reference rows: value, rate, acceleration per tracked coordinate."""
         return 3 * len(self.tracked)
