@@ -30,7 +30,7 @@ SINE = ROOT / "examples" / "knee_sine.toml"
 
 CONTROLLERS = ("pid-velocity-ff", "pid-feedforward", "sliding-mode", "adaptive")
 SNIPPET_BATCH = ("from pamsim import KneeParams, PIDParams, SineReference\n"
-                 "from pamsim.batch import simulate_batch\n"
+                 "from pamsim.run.batch import simulate_batch\n"
                  "simulate_batch([KneeParams()] * 4, PIDParams(), SineReference(), duration=1.0)\n")
 SNIPPET_ENV = ("import numpy as np\nfrom pamsim.envs import KneeTrackingVector\n"
                "env = KneeTrackingVector(4)\nenv.reset(seed=0)\n"

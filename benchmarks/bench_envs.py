@@ -7,7 +7,7 @@ knee, 1 kHz control, four RK4 steps per period):
 - ``KneeTrackingVector``: N knees stepped in one compiled call per step, on all of
   numba's threads and on one;
 - ``gymnasium.vector.SyncVectorEnv`` over N ``KneeTracking``: one call per knee;
-- the batch engine (``pamsim.batch.simulate_batch``, PID closed loops) on the same
+- the batch engine (``pamsim.run.batch.simulate_batch``, PID closed loops) on the same
   physics: its kernel time per control period of N runs.
 
 and prints the vector env's speed-up over the synchronous one (goal: at least 10)
@@ -22,8 +22,8 @@ import time
 import numpy as np
 from gymnasium.vector import SyncVectorEnv
 
-from pamsim.batch import simulate_batch
 from pamsim.envs import KneeTracking, KneeTrackingVector
+from pamsim.run.batch import simulate_batch
 from pamsim.scenarios import Scenario
 
 

@@ -60,9 +60,9 @@ def write(path: Path, header: list[str], columns: dict[str, np.ndarray]) -> None
 
 
 def main(argv=None) -> int:
-    from pamsim.open_loop import simulate_open_loop
     from pamsim.params import KneeParams
-    from pamsim.rig import simulate_rig
+    from pamsim.run.open_loop import simulate_open_loop
+    from pamsim.run.rig import simulate_rig
     from pamsim.scenarios.rig import load_rig_scenario
 
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])

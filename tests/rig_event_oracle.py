@@ -21,7 +21,7 @@ from pamsim.laws.geometry import volume, volume_rate
 from pamsim.laws.iso6358 import iso6358_mass_flow
 from pamsim.laws.muscle import dynamic_force, tondu_lopez_force
 from pamsim.params import RigParams
-from pamsim.rig import checked_supply
+from pamsim.run.rig import checked_supply
 
 
 @dataclass(frozen=True)
@@ -90,7 +90,7 @@ def simulate_rig(rig: RigParams, samples: int = 1001, *, times=None,
         opening lag (``bandwidth_hz``), which the rig does not model.
     RigSimulationError
         If the integration fails or the load chatters on its stop (a
-        :class:`~pamsim.simulation.SimulationError`, so a RuntimeError).
+        :class:`~pamsim.run.simulation.SimulationError`, so a RuntimeError).
     """
     m, g = rig.muscle, rig.pneumatics
     if rig.valve.bandwidth_hz is not None:

@@ -13,8 +13,8 @@ from pamsim.metrics import step_response
 from pamsim.params import KneeParams
 from pamsim.plants import knee
 from pamsim.references import SquareReference
+from pamsim.run.simulation import equilibrium_state, prepare_closed_loop
 from pamsim.scenarios import Scenario
-from pamsim.simulation import equilibrium_state, prepare_closed_loop
 
 SQUARE = SquareReference()  # the paper's square: 60 deg steps every second
 PLAIN = {"adaptation_band": 1.0e3, "saturated_adaptation_scale": 1.0}  # the bare gradient law

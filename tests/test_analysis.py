@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from pamsim.params import KneeParams
-from pamsim.simulation import equilibrium_state
+from pamsim.run.simulation import equilibrium_state
 from pamsim.studies.analysis import input_names, linear_state_names, linearise
 
 GAUGE_MEAN = 3.0e5  # Pa: half the default supply's gauge pressure

@@ -43,6 +43,7 @@ from pamsim.app.controls import (
     reference_controls,
     simulation_controls,
 )
+from pamsim.app.figure import figure_png
 from pamsim.app.session import MAX_SAMPLES, Session, plot_data, problem_target, run_warnings
 from pamsim.cli import EXIT_INPUT, main
 from pamsim.controllers import SCENARIO_CONTROLLERS
@@ -538,7 +539,7 @@ def test_page_rebuilds_the_gains_for_the_chosen_controller():
     assert set(page.rows) >= {"controller.stiffness_Nm_per_rad",
                               "controller.pressure_bandwidth_hz"}
     assert "controller.pid.kp_per_rad" not in page.rows
-    assert page.session.figure_png()[1].startswith(PNG_SIGNATURE)
+    assert figure_png(page.session)[1].startswith(PNG_SIGNATURE)
 
 
 def short_sine(duration: float = 2.0, **controller):

@@ -5,11 +5,12 @@ import numpy as np
 import pytest
 
 from pamsim import cli
-from pamsim.batch import simulate_batch
+from pamsim.controllers.pid import PIDParams
 from pamsim.engine.tableau import TABLEAUS, ButcherTableau
-from pamsim.params import KneeParams, MuscleParams, PIDParams, StartParams
+from pamsim.params import KneeParams, MuscleParams, StartParams
 from pamsim.references import GaitReference, SineReference, SquareReference
-from pamsim.simulation import simulate
+from pamsim.run.batch import simulate_batch
+from pamsim.run.simulation import simulate
 
 SHORT = dict(duration=1.0)
 

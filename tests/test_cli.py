@@ -25,7 +25,7 @@ import pytest
 from pamsim import __version__
 from pamsim.cli import EXIT_INPUT, EXIT_NUMERICAL, main
 from pamsim.io import atomic_write, atomic_write_text
-from pamsim.result import UNITS, column_name
+from pamsim.run.result import UNITS, column_name
 from pamsim.scenarios import load_scenario, parse_scenario
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"

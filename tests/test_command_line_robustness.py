@@ -252,9 +252,10 @@ def test_the_compile_notice_names_a_kernel_in_words():
 def test_simulate_batch_uses_the_threads_asked_for_and_leaves_numba_alone():
     import numba
 
-    from pamsim.batch import simulate_batch
-    from pamsim.params import KneeParams, PIDParams
+    from pamsim.controllers.pid import PIDParams
+    from pamsim.params import KneeParams
     from pamsim.references import SineReference
+    from pamsim.run.batch import simulate_batch
 
     before = numba.get_num_threads()
     plants = [KneeParams()] * 3
@@ -267,9 +268,9 @@ def test_simulate_batch_uses_the_threads_asked_for_and_leaves_numba_alone():
 
 
 def test_run_defaults_have_one_source():
-    from pamsim import batch, open_loop, simulation
     from pamsim.engine import oracle
     from pamsim.params import SimulationParams
+    from pamsim.run import batch, open_loop, simulation
 
     defaults = SimulationParams()
     expected = {"duration": defaults.duration_s, "time_step": defaults.time_step_s,

@@ -185,7 +185,7 @@ def test_the_command_writes_every_file_and_prints_each_reach_warning_once(study)
     assert code == 0, err
     assert sorted(p.name for p in out.iterdir()) == ["compare.csv", "compare.png",
                                                      "compare_traces.png", "winners"]
-    from pamsim.diagnostics import reference_warnings
+    from pamsim.checks.diagnostics import reference_warnings
 
     reach = [line for line in err.splitlines() if "the reference reaches" in line]
     far = next(r for r in study["runs"] if r.reference == "far")
@@ -199,7 +199,7 @@ def test_the_command_writes_every_file_and_prints_each_reach_warning_once(study)
 
 def test_compare_flags_the_oscillation_run_flags(study):
     """Each row's verdict is pamsim run's on the same scenario (single-run engine)."""
-    from pamsim.diagnostics import loop_health
+    from pamsim.checks.diagnostics import loop_health
 
     for run, row in zip(study["runs"], study["rows"]):
         health = loop_health(run.scenario.run(), run.scenario.controller)
@@ -261,19 +261,19 @@ def test_a_controller_that_does_not_fit_the_valve_is_refused_before_any_run(tmp_
 
 
 def test_a_batch_that_fails_keeps_the_others_and_names_its_runs(tmp_path, monkeypatch):
-    import pamsim.batch
+    import pamsim.run.batch
     from pamsim.studies.compare import run_compare
 
     path = _write(tmp_path, BASE + "[cases.short]\nsimulation = { duration_s = 1.0 }\n"
                                    "[cases.long]\nsimulation = { duration_s = 1.5 }\n")
-    real = pamsim.batch.simulate_batch
+    real = pamsim.run.batch.simulate_batch
 
     def fails_when_long(*args, **kwargs):
         if kwargs["duration"] == 1.5:
             raise ValueError("run 0: the valve cannot be packed")
         return real(*args, **kwargs)
 
-    monkeypatch.setattr(pamsim.batch, "simulate_batch", fails_when_long)
+    monkeypatch.setattr(pamsim.run.batch, "simulate_batch", fails_when_long)
     runs = load_compare(path)
     rows = run_compare(runs, progress=False)
     short, long = (next(r for r in rows if r["disturbance"] == case) for case in ("short", "long"))
@@ -303,7 +303,7 @@ def test_a_failed_run_gets_its_own_message():
 
 @pytest.mark.parametrize("name", ["paper", "robust"])
 def test_check_validates_the_shipped_comparison_files(name):
-    from pamsim.checking import check_file, file_kind
+    from pamsim.checks.files import check_file, file_kind
 
     path = Path(__file__).parent.parent / "examples" / "compare" / f"{name}.toml"
     assert file_kind(path) == "compare"

@@ -8,14 +8,15 @@ from pamsim.controllers import CONTROLLERS, SCENARIO_CONTROLLERS
 from pamsim.controllers.adaptive import AdaptiveParams
 from pamsim.controllers.feedforward import FeedforwardParams
 from pamsim.controllers.inverse import desired_pressures, five_three_command, required_torque
+from pamsim.controllers.pid import PIDParams
 from pamsim.controllers.sliding_mode import SlidingModeParams
 from pamsim.controllers.stiffness import StiffnessParams, reachable_stiffness
 from pamsim.controllers.velocity_ff import VelocityFeedforwardParams
-from pamsim.params import BAR, JointParams, KneeParams, PIDParams, ValveParams
+from pamsim.params import BAR, JointParams, KneeParams, ValveParams
 from pamsim.plants import knee
 from pamsim.references import SineReference
+from pamsim.run.simulation import equilibrium_state, simulate
 from pamsim.scenarios import Scenario, dump_scenario, parse_scenario
-from pamsim.simulation import equilibrium_state, simulate
 
 PAIR = KneeParams(valve=ValveParams(layout="3/3-pair"))
 
@@ -84,7 +85,7 @@ def test_the_sliding_surface_is_reached_and_held():
 
 def test_the_adaptive_estimate_converges_on_a_known_payload():
     from pamsim.controllers import adaptive
-    from pamsim.simulation import prepare_closed_loop, run_prepared
+    from pamsim.run.simulation import prepare_closed_loop, run_prepared
 
     plant = KneeParams(joint=JointParams(payload_kg=1.5))
     run = prepare_closed_loop(plant, AdaptiveParams(), SineReference(), duration=10.0,

@@ -6,9 +6,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from pamsim.controllers.pid import PID, pid_update
+from pamsim.controllers.pid import PID, PIDParams, pid_update
 from pamsim.engine.tableau import TABLEAUS, ButcherTableau
-from pamsim.params import BAR, JointParams, KneeParams, MuscleParams, PIDParams
+from pamsim.params import BAR, JointParams, KneeParams, MuscleParams
 from pamsim.plants.knee import (
     AIR_EXTENSOR,
     AIR_FLEXOR,
@@ -21,8 +21,8 @@ from pamsim.plants.knee import (
     rhs,
 )
 from pamsim.references import SineReference, SquareReference
+from pamsim.run.simulation import SimulationError, equilibrium_state, simulate
 from pamsim.scenarios import Scenario
-from pamsim.simulation import SimulationError, equilibrium_state, simulate
 
 PLANT = KneeParams()
 ZERO_GAINS = PIDParams(kp_per_rad=0.0, ki_per_rad_s=0.0, kd_s_per_rad=0.0)
@@ -30,7 +30,7 @@ ZERO_GAINS = PIDParams(kp_per_rad=0.0, ki_per_rad_s=0.0, kd_s_per_rad=0.0)
 
 def open_loop(plant, x0, duration, dt, method, control_period=1e-3):
     """Run the compiled loop with the valve closed (u = 0) throughout."""
-    from pamsim.open_loop import simulate_open_loop
+    from pamsim.run.open_loop import simulate_open_loop
 
     n = round(duration / control_period)
     times = np.arange(n + 1) * control_period

@@ -27,7 +27,7 @@ from pamsim.identify.synthetic import (
     write_record,
 )
 from pamsim.identify.uncertainty import _interval
-from pamsim.rig import simulate_rig
+from pamsim.run.rig import simulate_rig
 from pamsim.scenarios.rig import RigScenario, dump_rig_scenario
 
 FITTED = ("preload", "spring", "dead_time", "tau_fill", "tau_exhaust", "dead_zone", "slip",

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from pamsim.cli import EXIT_INPUT, main
-from pamsim.open_loop import simulate_open_loop
+from pamsim.run.open_loop import simulate_open_loop
 from pamsim.studies.floor import command_intervals, square_floor
 from pamsim.studies.paper import paper_scenarios
 

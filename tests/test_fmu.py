@@ -16,11 +16,11 @@ from fmpy.validation import validate_fmu  # noqa: E402
 from pamsim.app.air import air_use  # noqa: E402
 from pamsim.cli import main  # noqa: E402
 from pamsim.interop.fmu import export_fmu  # noqa: E402
-from pamsim.open_loop import simulate_open_loop  # noqa: E402
 from pamsim.params import BAR  # noqa: E402
 from pamsim.plants import knee  # noqa: E402
+from pamsim.run.open_loop import simulate_open_loop  # noqa: E402
+from pamsim.run.simulation import equilibrium_state  # noqa: E402
 from pamsim.scenarios import parse_scenario  # noqa: E402
-from pamsim.simulation import equilibrium_state  # noqa: E402
 
 SCENARIO = parse_scenario("""
 name = "fmu-test"

@@ -1,6 +1,6 @@
 """One definition of oscillation, the same verdict from ``run``, ``analyse`` and ``compare``.
 
-:func:`pamsim.diagnostics.oscillation` is checked on signals built by hand (a ripple of
+:func:`pamsim.checks.diagnostics.oscillation` is checked on signals built by hand (a ripple of
 known amplitude and frequency on a reference, a reference that asks for that frequency
 itself, the harmonics of tracking, a ripple that does not settle in a hold), then on
 closed loops: a PID with kp = 73 /rad that saturates the valve is flagged by every
@@ -18,14 +18,14 @@ import math
 import numpy as np
 import pytest
 
-from pamsim.cli import main
-from pamsim.diagnostics import (
+from pamsim.checks.diagnostics import (
     HOLD_MIN_S,
     RIPPLE_FACTOR,
     RIPPLE_FLOOR_DEG,
     loop_health,
     oscillation,
 )
+from pamsim.cli import main
 from pamsim.scenarios import Scenario, dump_scenario
 from pamsim.studies.compare import Run, run_compare
 

@@ -346,7 +346,7 @@ def test_json_text_cleans_what_default_returns():
 
 def test_run_writes_strict_json_when_a_metric_is_not_finite(tmp_path, monkeypatch):
     from pamsim.metrics import TrackingMetrics
-    from pamsim.result import SimulationResult
+    from pamsim.run.result import SimulationResult
 
     monkeypatch.setattr(SimulationResult, "metrics",
                         lambda self: TrackingMetrics(math.inf, math.inf, math.nan))

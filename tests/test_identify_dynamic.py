@@ -18,10 +18,11 @@ from pamsim.cli import EXIT_INPUT, EXIT_NUMERICAL, main
 from pamsim.identify.dynamic import fit_dynamic, parse_fit_names
 from pamsim.identify.timeseries import read_timeseries
 from pamsim.identify.uncertainty import _covariance
-from pamsim.open_loop import simulate_open_loop
 from pamsim.params import BAR, KneeParams, RigParams
 from pamsim.references import SineReference
-from pamsim.rig import paper_rig_tests, simulate_rig
+from pamsim.run.open_loop import simulate_open_loop
+from pamsim.run.rig import paper_rig_tests, simulate_rig
+from pamsim.run.simulation import SimulationError, simulate, steps_of
 from pamsim.scenarios import ConfigError, Scenario, load_scenario, parse_scenario
 from pamsim.scenarios.rig import (
     dump_rig_scenario,
@@ -29,7 +30,6 @@ from pamsim.scenarios.rig import (
     paper_rig_scenarios,
     parse_rig_scenario,
 )
-from pamsim.simulation import SimulationError, simulate, steps_of
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 RIG_EXAMPLES = EXAMPLES / "rig"  # beside, not among, the knee scenarios that test_scenarios loads

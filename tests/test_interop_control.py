@@ -23,9 +23,9 @@ from pamsim.interop.control import (  # noqa: E402
     pid_system,
     single_command,
 )
-from pamsim.open_loop import simulate_open_loop  # noqa: E402
 from pamsim.params import KneeParams  # noqa: E402
 from pamsim.plants.knee import STATE_NAMES  # noqa: E402
+from pamsim.run.open_loop import simulate_open_loop  # noqa: E402
 from pamsim.scenarios import load_scenario, validate_scenario  # noqa: E402
 
 SINE = "examples/knee_sine.toml"

@@ -5,14 +5,15 @@ import typing
 import numpy as np
 import pytest
 
+from pamsim.controllers.pid import PIDParams
 from pamsim.engine import codegen, dispatch
 from pamsim.engine.tableau import TABLEAUS
-from pamsim.open_loop import simulate_open_loop
-from pamsim.params import BAR, JointParams, KneeParams, MuscleParams, PIDParams, ValveParams
+from pamsim.params import BAR, JointParams, KneeParams, MuscleParams, ValveParams
 from pamsim.plants import knee
 from pamsim.plants.layout import Layout
 from pamsim.references import SineReference, SquareReference
-from pamsim.simulation import equilibrium_state, prepare_closed_loop, simulate
+from pamsim.run.open_loop import simulate_open_loop
+from pamsim.run.simulation import equilibrium_state, prepare_closed_loop, simulate
 
 SHORT = dict(duration=0.5)
 

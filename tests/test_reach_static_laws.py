@@ -1,6 +1,6 @@
 """The joint's reach at full supply, for every static law ``pamsim fit-static`` fits.
 
-:func:`pamsim.diagnostics.reachable_range` evaluates each muscle's own static law at the
+:func:`pamsim.checks.diagnostics.reachable_range` evaluates each muscle's own static law at the
 supply's gauge pressure. Here the limit is found independently: the vectorised laws of
 :mod:`pamsim.laws.static_models` (not the compiled ones the plant runs), the torque
 balance of paper Eq. 7 at rest written out, and a dense grid of angles instead of a root
@@ -16,8 +16,8 @@ import math
 import numpy as np
 import pytest
 
+from pamsim.checks.diagnostics import reachable_range, reference_warnings
 from pamsim.cli import main
-from pamsim.diagnostics import reachable_range, reference_warnings
 from pamsim.laws.static_models import STATIC_LAWS
 from pamsim.params import KneeParams, MuscleParams
 from pamsim.scenarios import Scenario

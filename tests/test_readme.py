@@ -42,7 +42,7 @@ from pathlib import Path
 
 import pytest
 
-from pamsim.checking import check_file
+from pamsim.checks.files import check_file
 from pamsim.cli import main
 from pamsim.scenarios import parse_scenario
 

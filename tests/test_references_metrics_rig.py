@@ -7,7 +7,7 @@ import pytest
 from pamsim.metrics import max_abs_error, nrmse, rmse, tracking_metrics
 from pamsim.params import RigParams
 from pamsim.references import GaitReference, SineReference, SquareReference, TriangleReference
-from pamsim.rig import paper_rig_tests, simulate_rig
+from pamsim.run.rig import paper_rig_tests, simulate_rig
 
 
 def deg(values):

@@ -8,7 +8,7 @@ import pytest
 
 from pamsim.params import BAR, RigParams
 from pamsim.plants import rig as plant
-from pamsim.rig import paper_rig_tests, rest_state, simulate_rig
+from pamsim.run.rig import paper_rig_tests, rest_state, simulate_rig
 
 LOAD_KG = 10.0
 SLIP_N = 20.0

@@ -14,7 +14,7 @@ import pytest
 import rig_event_oracle
 from pamsim.params import BAR, RigParams
 from pamsim.plants import rig as plant
-from pamsim.rig import RigSimulationError, paper_rig_tests, rest_state, simulate_rig
+from pamsim.run.rig import RigSimulationError, paper_rig_tests, rest_state, simulate_rig
 
 
 def braid(m):

@@ -9,7 +9,7 @@ import pytest
 from pamsim.laws.iso6358 import volumetric_flow_anr
 from pamsim.laws.regulator import conductance_from_nominal_flow, set_pressure
 from pamsim.params import BAR, RigParams
-from pamsim.rig import delayed_commands, simulate_rig
+from pamsim.run.rig import delayed_commands, simulate_rig
 from pamsim.units import ANR_DENSITY, ANR_TEMPERATURE
 
 

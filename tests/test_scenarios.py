@@ -17,12 +17,12 @@ import numpy as np
 import pytest
 from pydantic import BaseModel
 
+from pamsim.controllers.pid import PIDParams
 from pamsim.params import (
     BAR,
     JointParams,
     KneeParams,
     MuscleParams,
-    PIDParams,
     PneumaticParams,
     SimulationParams,
     StartParams,
@@ -741,7 +741,7 @@ def test_a_scenario_changed_out_of_range_never_runs():
 
 
 def test_defaults_for_a_table_reference_name_the_file_to_give(tmp_path):
-    from pamsim.checking import check_file
+    from pamsim.checks.files import check_file
     from pamsim.scenarios import dump_defaults
 
     text = dump_defaults("table")

@@ -20,9 +20,9 @@ from pamsim.laws.static_models import STATIC_LAWS
 from pamsim.params import BAR, MuscleParams, RigParams
 from pamsim.plants import knee, muscle
 from pamsim.plants import rig as rig_plant
-from pamsim.rig import rest_state
+from pamsim.run.rig import rest_state
+from pamsim.run.simulation import equilibrium_state
 from pamsim.scenarios import ConfigError, parse_scenario
-from pamsim.simulation import equilibrium_state
 from ulps import assert_within_ulps
 
 P_GRID = np.array([-0.5, 0.0, 0.3, 1.0, 2.5, 4.0, 6.5]) * BAR

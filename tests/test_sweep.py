@@ -260,7 +260,7 @@ values = [4.0, 10.0, 20.0]
 
 
 def test_air_saturation_and_oscillation_equal_compare_and_run_for_the_same_runs(tmp_path):
-    from pamsim.diagnostics import loop_health
+    from pamsim.checks.diagnostics import loop_health
     from pamsim.studies.compare import Run, run_compare
 
     sweep = parse_sweep(RINGING)
@@ -292,18 +292,18 @@ def test_air_saturation_and_oscillation_equal_compare_and_run_for_the_same_runs(
 
 
 def test_a_chunk_too_large_for_its_trajectories_runs_in_parts(tmp_path, monkeypatch):
-    import pamsim.batch
+    import pamsim.run.batch
 
     sweep = parse_sweep(GRID)
     whole = tmp_path / "whole"
     run_sweep(sweep, whole, chunk_size=6, figure=False)
-    real, sizes = pamsim.batch.simulate_batch, []
+    real, sizes = pamsim.run.batch.simulate_batch, []
 
     def counted(plants, *args, **kwargs):
         sizes.append(len(plants))
         return real(plants, *args, **kwargs)
 
-    monkeypatch.setattr(pamsim.batch, "simulate_batch", counted)
+    monkeypatch.setattr(pamsim.run.batch, "simulate_batch", counted)
     monkeypatch.setattr(sweep_module, "MAX_TRAJECTORY_ROWS", 1100)  # 0.5 s: 501 instants a run
     parts = tmp_path / "parts"
     run_sweep(sweep, parts, chunk_size=6, figure=False)

@@ -92,8 +92,8 @@ def at_edge():
 
 
 def test_search_range_is_the_span_about_the_start_or_the_fields_range():
+    from pamsim.controllers.pid import PIDParams
     from pamsim.controllers.sliding_mode import SlidingModeParams
-    from pamsim.params import PIDParams
     from pamsim.studies.tune import search_range
 
     pid = search_range(PIDParams(kp_per_rad=0.3, ki_per_rad_s=0.0, kd_s_per_rad=0.05), 3.0)

@@ -4,6 +4,7 @@ import math
 import numpy as np
 import pytest
 
+from pamsim.controllers.pid import PIDParams
 from pamsim.laws.flow import critical_pressure_ratio, orifice_mass_flow
 from pamsim.laws.iso6358 import (
     ANR_DENSITY,
@@ -14,10 +15,10 @@ from pamsim.laws.iso6358 import (
     sonic_conductance_from_orifice,
     volumetric_flow_anr,
 )
-from pamsim.params import KneeParams, PIDParams, ValveParams
+from pamsim.params import KneeParams, ValveParams
 from pamsim.plants.knee import AIR_FLEXOR, P_FLEXOR, VALVE
 from pamsim.references import SineReference, SquareReference
-from pamsim.simulation import simulate
+from pamsim.run.simulation import simulate
 
 
 def test_catalogue_worked_example():

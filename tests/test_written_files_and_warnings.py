@@ -20,8 +20,8 @@ import tomllib
 import numpy as np
 import pytest
 
+from pamsim.checks.diagnostics import loop_health, reachable_range
 from pamsim.cli import main
-from pamsim.diagnostics import loop_health, reachable_range
 from pamsim.params import BAR, KneeParams
 from pamsim.plants.knee import INERTIA, pack
 from pamsim.references import SineReference, TableReference
@@ -99,7 +99,7 @@ def test_control_characters_are_escaped_and_a_lone_surrogate_refused():
 
 
 def test_fitted_toml_says_which_record_each_value_came_from(tmp_path):
-    from pamsim.rig import simulate_rig
+    from pamsim.run.rig import simulate_rig
     from pamsim.scenarios.rig import dump_rig_scenario, paper_rig_scenarios
 
     start = paper_rig_scenarios()["rig_30kg_4bar"]
@@ -224,7 +224,7 @@ def test_the_default_loop_does_not_saturate():
 def test_loop_health_counts_by_hand():
     """A command that swings between the limits every sample is saturated and oscillating;
     a constant command at 0.2 is neither."""
-    from pamsim.params import PIDParams
+    from pamsim.controllers.pid import PIDParams
 
     t = np.arange(1001) * 1e-3
     ref = np.radians(30 * np.sin(2 * np.pi * 0.5 * t))

@@ -22,10 +22,10 @@ _EXPORTS = {
     "SquareReference": "pamsim.references", "TableReference": "pamsim.references",
     "TriangleReference": "pamsim.references",
     "JointParams": "pamsim.params", "KneeParams": "pamsim.params",
-    "MuscleParams": "pamsim.params", "PIDParams": "pamsim.params",
+    "MuscleParams": "pamsim.params", "PIDParams": "pamsim.controllers.pid",
     "PneumaticParams": "pamsim.params", "ValveParams": "pamsim.params",
-    "SimulationResult": "pamsim.result",
-    "SimulationError": "pamsim.simulation", "simulate": "pamsim.simulation",
+    "SimulationResult": "pamsim.run.result",
+    "SimulationError": "pamsim.run.simulation", "simulate": "pamsim.run.simulation",
 }
 
 __all__ = sorted(_EXPORTS) + ["__version__"]

@@ -22,7 +22,11 @@ import re
 import reprlib
 import stat
 import tomllib
+import typing
 from pathlib import Path
+
+if typing.TYPE_CHECKING:
+    from pydantic import BaseModel
 
 #: Largest configuration file read [bytes]: scenarios and sweeps are a few kB.
 MAX_FILE_BYTES = 16 * 1024 * 1024
@@ -229,3 +233,126 @@ def parse_toml(text: str, source: str = "<string>",
 def read_toml(path: str | Path, error: type[ConfigError] = ConfigError) -> dict:
     """:func:`read_config_text` then :func:`parse_toml` of a file."""
     return parse_toml(read_config_text(path, error), str(path), error)
+
+
+# --- one line per validation error: location, given value, unit and allowed range ---
+
+def model_classes(annotation) -> list:
+    """The model classes an annotation may hold (through Optional, Union, Annotated)."""
+    origin = typing.get_origin(annotation)
+    if origin is typing.Annotated:
+        return model_classes(typing.get_args(annotation)[0])
+    if origin in (typing.Union, getattr(__import__("types"), "UnionType", None)):
+        out = []
+        for arg in typing.get_args(annotation):
+            out.extend(model_classes(arg))
+        return out
+    from pydantic import BaseModel
+
+    if isinstance(annotation, type) and issubclass(annotation, BaseModel):
+        return [annotation]
+    return []
+
+
+def _field_at(loc: tuple, root: type[BaseModel]):
+    """(model class, field name) that an error location points to, if any."""
+    model, field = root, None
+    parts = list(loc)
+    while parts:
+        part = parts.pop(0)
+        if not isinstance(part, str) or part not in model.model_fields:
+            return model, None
+        field = part
+        candidates = model_classes(model.model_fields[part].annotation)
+        if not candidates or not parts:
+            return model, field
+        if len(candidates) == 1:
+            model = candidates[0]
+        else:  # a discriminated union: the next part is the tag
+            tag = parts.pop(0)
+            by_tag = {c.model_fields["kind"].default: c for c in candidates}
+            if tag not in by_tag:
+                return model, field
+            model = by_tag[tag]
+        field = None
+    return model, field
+
+
+def _shown_location(loc: tuple, root: type[BaseModel]) -> tuple[str, list[str] | None]:
+    """The dotted location without discriminated-union tags, and the tags allowed at
+    the union the location ends in (None elsewhere)."""
+    model, shown, parts = root, [], list(loc)
+    while parts:
+        part = parts.pop(0)
+        shown.append(shorten(str(part), 60))
+        if not isinstance(part, str) or model is None or part not in model.model_fields:
+            model = None
+            continue
+        candidates = model_classes(model.model_fields[part].annotation)
+        if len(candidates) > 1:
+            tags = [c.model_fields["kind"].default for c in candidates]
+            if parts and parts[0] in tags:
+                model = candidates[tags.index(parts.pop(0))]
+                continue
+            if not parts:
+                return ".".join(shown), tags
+            model = None
+        else:
+            model = candidates[0] if candidates else None
+    return ".".join(shown), None
+
+
+def _bound(value) -> str:
+    """A bound as people read it: the largest 64-bit integer as ``2^63 - 1``."""
+    return "2^63 - 1" if isinstance(value, int) and value == 2**63 - 1 else str(value)
+
+
+def field_range(model: type[BaseModel], name: str) -> str:
+    """Human-readable allowed range of a field, with its unit: ``(0, 100] mm``."""
+    info = model.model_fields[name]
+    unit = (info.json_schema_extra or {}).get("unit", "")
+    unit = "" if unit in ("-", "") else f" {unit}"
+    low = high = None
+    for item in info.metadata:
+        for attr, bracket in (("gt", "("), ("ge", "[")):
+            if getattr(item, attr, None) is not None:
+                low = f"{bracket}{_bound(getattr(item, attr))}"
+        for attr, bracket in (("lt", ")"), ("le", "]")):
+            if getattr(item, attr, None) is not None:
+                high = f"{_bound(getattr(item, attr))}{bracket}"
+    if low is None and high is None:
+        return unit.strip() or "no bound"
+    return f"{low or '(-inf'}, {high or 'inf)'}{unit}"
+
+
+def describe_error(error: dict, root: type[BaseModel]) -> str:
+    """One line for one pydantic error: where, what was given, what is allowed.
+
+    ``root`` is the model that was validated; the line names the field's dotted
+    location in it, its unit and its allowed range (:func:`field_range`).
+    """
+    loc = tuple(error["loc"])
+    model, field = _field_at(loc, root)
+    kind = error["type"]
+    shown_loc, tags = _shown_location(loc, root)
+    if kind == "extra_forbidden":
+        allowed = ", ".join(model.model_fields)
+        return f"{shown_loc}: unknown key; allowed keys here: {allowed}"
+    if kind == "union_tag_invalid" or kind == "union_tag_not_found":
+        return f"{shown_loc}: 'kind' must be one of {', '.join(tags or [])}"
+    if kind == "value_error":
+        return f"{shown_loc or 'scenario'}: {error['msg'].removeprefix('Value error, ')}"
+    given = error.get("input")
+    given_text = "" if isinstance(given, dict) else f" = {shown(given)}"
+    if field is not None and field in model.model_fields:
+        info = model.model_fields[field]
+        unit = (info.json_schema_extra or {}).get("unit", "-")
+        doc = info.description or field
+        if kind in ("greater_than", "greater_than_equal", "less_than", "less_than_equal"):
+            return f"{shown_loc}{given_text}: out of range; allowed {field_range(model, field)} ({doc})"
+        if kind == "missing":
+            return f"{shown_loc}: required ({doc}, unit {unit})"
+        return f"{shown_loc}{given_text}: {error['msg']} (field: {doc}; unit {unit}; allowed " \
+               f"{field_range(model, field)})"
+    message = error["msg"].removeprefix("Value error, ")
+    return f"{shown_loc or 'scenario'}: {message}"

@@ -189,7 +189,7 @@ class ModelMismatch(Params):
         try:
             return type(plant).model_validate(data)
         except ValidationError as error:
-            from pamsim.scenarios import describe_error
+            from pamsim.config_io import describe_error
 
             lines = [describe_error(e, type(plant)) for e in error.errors()]
             raise ValueError("the controller's model of the plant ([model] applied to [plant]) "

@@ -292,3 +292,27 @@ def inside(folder: str | os.PathLike, *parts: str) -> Path:
     if path == root or not path.is_relative_to(root):
         raise ValueError(f"refusing to write {root.joinpath(*parts)}: not inside {folder}")
     return path
+
+
+def check_out_folder(out: str) -> None:
+    """Refuse an ``--out`` that cannot be a folder, before any work is done.
+
+    Raises
+    ------
+    ValueError
+        If ``out`` is an existing file, lies under a file, or its nearest existing
+        folder cannot be written to; the message names ``--out``.
+    """
+    if "\x00" in out:
+        raise ValueError("--out: the path contains a NUL character")
+    path = Path(out)
+    if path.exists() and not path.is_dir():
+        raise ValueError(f"--out {out}: exists and is not a folder; give a folder (created if "
+                         "missing)")
+    parent = path
+    while not parent.exists() and parent != parent.parent:
+        parent = parent.parent
+    if not parent.is_dir():
+        raise ValueError(f"--out {out}: {parent} is a file, so the folder cannot be created")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise ValueError(f"--out {out}: cannot write in {parent}")

@@ -106,7 +106,7 @@ class SineReference(_Periodic):
 MAX_REFERENCE_BYTES = 64 * 1024 * 1024
 #: Largest reference angle of a table or a gait file, either sign [deg]: one full turn.
 #: A joint driven by antagonistic muscles turns far less (the default knee reaches about
-#: +-60 deg, :func:`pamsim.diagnostics.reachable_range`); a larger value is a unit
+#: +-60 deg, :func:`pamsim.checks.diagnostics.reachable_range`); a larger value is a unit
 #: mistake (mrad, or counts) or a corrupt file, and would overflow the metrics.
 MAX_REFERENCE_DEG = 360.0
 

@@ -38,11 +38,11 @@ def warm(controllers: Iterable[str] = DEFAULT_CONTROLLERS,
     """
     import numpy as np
 
-    from pamsim.batch import simulate_batch
     from pamsim.controllers import CONTROLLERS
     from pamsim.params import KneeParams, ValveParams
     from pamsim.references import SineReference
-    from pamsim.simulation import simulate
+    from pamsim.run.batch import simulate_batch
+    from pamsim.run.simulation import simulate
 
     started = time.perf_counter()
     controllers, methods = tuple(controllers), tuple(methods)

@@ -1,9 +1,11 @@
 """The page's plots as a matplotlib figure, for the PNG download (object API, no global state)."""
 from __future__ import annotations
 
+import io
+
 import numpy as np
 
-from pamsim.app.session import PANELS, PINNED_COLOUR, Run, plot_columns
+from pamsim.app.session import PANELS, PINNED_COLOUR, Run, Session, file_stem, plot_columns
 
 
 def metrics_line(run: Run) -> str:
@@ -42,3 +44,12 @@ def page_figure(run: Run, pinned: Run | None = None):
         title += f"\npinned: {metrics_line(pinned)}"
     fig.suptitle(title, fontsize=10)
     return fig
+
+
+def figure_png(session: Session) -> tuple[str, bytes]:
+    """``(file name, PNG bytes)`` of the page's plots for the session's current (and pinned)
+    run."""
+    run = session.require_run()
+    buffer = io.BytesIO()
+    page_figure(run, session.pinned).savefig(buffer, format="png", dpi=110)
+    return f"{file_stem(run.scenario.name)}.png", buffer.getvalue()

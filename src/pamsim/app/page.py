@@ -90,6 +90,7 @@ from pamsim.app.controls import (
     reference_fields,
     simulation_controls,
 )
+from pamsim.app.figure import figure_png
 from pamsim.app.runs import Latest, RunPool, compute_run
 from pamsim.app.session import (
     PANELS,
@@ -755,7 +756,7 @@ class Page:
         self._download(self.session.timeseries_csv, "text/csv")
 
     def _download_png(self):
-        self._download(self.session.figure_png, "image/png")
+        self._download(lambda: figure_png(self.session), "image/png")
 
 
 def _plot_source(name: str) -> ColumnDataSource:

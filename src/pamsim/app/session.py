@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import copy
 import dataclasses
-import io
 import re
 import time
 from dataclasses import dataclass, field
@@ -35,12 +34,12 @@ from pamsim.app.controls import (
     model_entry,
     set_model_entry,
 )
+from pamsim.checks.preflight import preflight
 from pamsim.metrics import TrackingMetrics
 from pamsim.params import BAR, STATIC_LAW_FIELDS, MuscleParams
-from pamsim.preflight import preflight
-from pamsim.result import SimulationResult
+from pamsim.run.result import SimulationResult
+from pamsim.run.simulation import SimulationError
 from pamsim.scenarios import ConfigError, Scenario, describe_error, dump_scenario, validate_scenario
-from pamsim.simulation import SimulationError
 
 #: Largest run the page simulates: control samples and physics steps. Beyond them a run takes
 #: seconds and its plot megabytes; ``pamsim run`` has no such limit.
@@ -64,8 +63,8 @@ class Run:
 def run_warnings(scenario: Scenario, result: SimulationResult) -> list[str]:
     """The warnings ``pamsim run`` prints for ``scenario`` and its ``result``, in its words and
     order: a reference beyond the joint's reach, then the loop's health (valve saturation,
-    oscillation), from :mod:`pamsim.diagnostics`."""
-    from pamsim.diagnostics import loop_health, reference_warnings
+    oscillation), from :mod:`pamsim.checks.diagnostics`."""
+    from pamsim.checks.diagnostics import loop_health, reference_warnings
 
     return reference_warnings(scenario) + loop_health(result, scenario.controller).warnings()
 
@@ -329,25 +328,16 @@ class Session:
 
     def scenario_toml(self) -> tuple[str, str]:
         """``(file name, text)`` of the current run's scenario, every parameter written out."""
-        run = self._require_run()
+        run = self.require_run()
         return f"{file_stem(run.scenario.name)}.toml", dump_scenario(run.scenario)
 
     def timeseries_csv(self) -> tuple[str, str]:
         """``(file name, text)``: the current run's signals, as ``pamsim run`` writes them."""
-        run = self._require_run()
+        run = self.require_run()
         text = run.result.to_pandas().to_csv(index=False, float_format="%.9g")
         return f"{file_stem(run.scenario.name)}_timeseries.csv", text
 
-    def figure_png(self) -> tuple[str, bytes]:
-        """``(file name, PNG bytes)`` of the page's plots for the current (and pinned) run."""
-        from pamsim.app.figure import page_figure
-
-        run = self._require_run()
-        buffer = io.BytesIO()
-        page_figure(run, self.pinned).savefig(buffer, format="png", dpi=110)
-        return f"{file_stem(run.scenario.name)}.png", buffer.getvalue()
-
-    def _require_run(self) -> Run:
+    def require_run(self) -> Run:
         if self.current is None:
             raise ValueError("no valid run yet: correct the scenario first")
         return self.current

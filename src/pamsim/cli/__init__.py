@@ -11,6 +11,8 @@ import math
 import sys
 from pathlib import Path
 
+from pamsim.io import check_out_folder
+
 EXIT_INPUT, EXIT_NUMERICAL = 2, 3
 
 
@@ -20,11 +22,11 @@ def _warn(lines) -> None:
 
 
 def _cmd_run(args) -> int:
-    from pamsim.checking import refuse_other_kind
-    from pamsim.diagnostics import loop_health, reachable_range, reference_warnings
+    from pamsim.checks.diagnostics import loop_health, reachable_range, reference_warnings
+    from pamsim.checks.files import refuse_other_kind
+    from pamsim.checks.preflight import preflight
     from pamsim.io import atomic_write_text, json_text
     from pamsim.plots import save_figure
-    from pamsim.preflight import preflight
     from pamsim.scenarios import load_scenario
 
     refuse_other_kind(args.scenario, "knee")
@@ -66,12 +68,12 @@ def _cmd_paper(args) -> int:
 
 
 def _cmd_check(args) -> int:
-    from pamsim.checking import check_file
+    from pamsim.checks.files import check_file
 
     report = check_file(args.scenario)
     summary = report.summary
     if report.kind == "knee" and "pamsim run" not in summary:
-        from pamsim.checking import RUN_COMMANDS
+        from pamsim.checks.files import RUN_COMMANDS
 
         summary += f" (run it with `{RUN_COMMANDS['knee'].format(path=args.scenario)}`)"
     print(summary)
@@ -139,7 +141,7 @@ def _cmd_tune(args) -> int:
 
 
 def _cmd_compare(args) -> int:
-    from pamsim.checking import refuse_other_kind
+    from pamsim.checks.files import refuse_other_kind
     from pamsim.studies.compare import (
         compare_warnings,
         counts_text,
@@ -190,10 +192,10 @@ def _cmd_floor(args) -> int:
     import numpy as np
     from tqdm import tqdm
 
-    from pamsim.checking import refuse_other_kind
+    from pamsim.checks.files import refuse_other_kind
+    from pamsim.checks.preflight import preflight
     from pamsim.io import atomic_write_text, json_text
     from pamsim.plots import save_figure
-    from pamsim.preflight import preflight
     from pamsim.scenarios import load_scenario
     from pamsim.studies.floor import plot_floor, square_floor
     from pamsim.studies.paper import paper_scenarios
@@ -263,32 +265,6 @@ def _note_removed(paths, out: str) -> None:
         print(f"pamsim: removed {len(paths)} incomplete temporary file(s) that an interrupted "
               f"run left in {out}: {', '.join(p.name for p in paths[:5])}"
               + (", ..." if len(paths) > 5 else ""), file=sys.stderr)
-
-
-def check_out_folder(out: str) -> None:
-    """Refuse an ``--out`` that cannot be a folder, before any work is done.
-
-    Raises
-    ------
-    ValueError
-        If ``out`` is an existing file, lies under a file, or its nearest existing
-        folder cannot be written to; the message names ``--out``.
-    """
-    import os
-
-    if "\x00" in out:
-        raise ValueError("--out: the path contains a NUL character")
-    path = Path(out)
-    if path.exists() and not path.is_dir():
-        raise ValueError(f"--out {out}: exists and is not a folder; give a folder (created if "
-                         "missing)")
-    parent = path
-    while not parent.exists() and parent != parent.parent:
-        parent = parent.parent
-    if not parent.is_dir():
-        raise ValueError(f"--out {out}: {parent} is a file, so the folder cannot be created")
-    if not os.access(parent, os.W_OK | os.X_OK):
-        raise ValueError(f"--out {out}: cannot write in {parent}")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -414,8 +390,8 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     from pamsim.compile_notice import compile_notice
     from pamsim.io import remove_partial_files
+    from pamsim.run.simulation import SimulationError
     from pamsim.scenarios import ConfigError
-    from pamsim.simulation import SimulationError
 
     try:
         out = getattr(args, "out", None)

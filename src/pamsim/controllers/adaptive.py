@@ -66,7 +66,7 @@ import numpy as np
 from numba import njit
 from pydantic import model_validator
 
-from pamsim.controllers import sliding_mode
+import pamsim.controllers.sliding_mode as sliding_mode
 from pamsim.controllers.inverse import measured_pressure_sum, require_invertible
 from pamsim.controllers.sliding_mode import sliding_command
 from pamsim.params import Params, SampleRateOfTable, quantity, tables_start_from_defaults

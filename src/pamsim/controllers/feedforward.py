@@ -33,15 +33,8 @@ from pamsim.controllers.inverse import (
     require_invertible,
     write_commands,
 )
-from pamsim.controllers.pid import N_GAINS, PID, SAMPLE_PERIOD, U_MAX, U_MIN, pid_update
-from pamsim.params import (
-    BAR,
-    Params,
-    PIDParams,
-    SampleRateOfTable,
-    quantity,
-    tables_start_from_defaults,
-)
+from pamsim.controllers.pid import N_GAINS, PID, SAMPLE_PERIOD, U_MAX, U_MIN, PIDParams, pid_update
+from pamsim.params import BAR, Params, SampleRateOfTable, quantity, tables_start_from_defaults
 from pamsim.plants.knee import PAYLOAD, THREE_THREE_PAIR, VALVE_LAYOUT
 
 KIND = "pid-feedforward"

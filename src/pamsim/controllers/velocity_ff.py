@@ -19,8 +19,8 @@ import numpy as np
 from numba import njit
 from pydantic import model_validator
 
-from pamsim.controllers.pid import N_GAINS, PID, SAMPLE_PERIOD, U_MAX, U_MIN, pid_update
-from pamsim.params import Params, PIDParams, SampleRateOfTable, quantity, tables_start_from_defaults
+from pamsim.controllers.pid import N_GAINS, PID, SAMPLE_PERIOD, U_MAX, U_MIN, PIDParams, pid_update
+from pamsim.params import Params, SampleRateOfTable, quantity, tables_start_from_defaults
 
 KIND = "pid-velocity-ff"
 #: Any plant whose first measurement is its tracked coordinate (see pid); one command.

@@ -68,15 +68,15 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from pamsim.controllers import table
-from pamsim.controllers.pid import PID, pid_update
+from pamsim.controllers.pid import PID, PIDParams, pid_update
 from pamsim.engine.dispatch import kernel
 from pamsim.envs.randomization import PlantRandomization
 from pamsim.envs.render import KneeDrawing
 from pamsim.interop.air import AIR, OPENINGS, supply_draw
-from pamsim.params import BAR, PIDParams
+from pamsim.params import BAR
 from pamsim.plants import knee
+from pamsim.run.simulation import PreparedRun, prepare_closed_loop, resolve_method
 from pamsim.scenarios import Scenario, load_scenario
-from pamsim.simulation import PreparedRun, prepare_closed_loop, resolve_method
 from pamsim.units import normal_litres
 
 #: Default cost of a failure per control period left [deg^2]: a 90 deg error to the end.

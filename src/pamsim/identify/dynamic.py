@@ -3,13 +3,13 @@
 Two experiments, chosen by the scenario:
 
 - **rig** (a rig scenario, :mod:`pamsim.scenarios.rig`): the single-muscle rig of the
-  paper's Section III, simulated by :func:`pamsim.rig.simulate_rig` at the record's
+  paper's Section III, simulated by :func:`pamsim.run.rig.simulate_rig` at the record's
   times; fitted to the measured length and, if given, the muscle pressure. The valve
   opens at t = 0; the supply is the scenario's, or the record's
   ``supply_pressure_bar_abs`` column, interpolated linearly.
 - **knee** (a knee scenario, :mod:`pamsim.scenarios`): the knee in open loop under the
   record's valve command, held from each sample to the next
-  (:func:`pamsim.open_loop.simulate_open_loop`, the scenario's ``[simulation]``
+  (:func:`pamsim.run.open_loop.simulate_open_loop`, the scenario's ``[simulation]``
   method, largest step and pressure margin); fitted to the measured angle and any
   measured muscle pressures. The run starts at rest at the first measured angle
   with pressures that hold the joint there; their mean is the measured mean when
@@ -94,7 +94,6 @@ from pamsim.identify.uncertainty import (
     interval,
 )
 from pamsim.params import BAR
-from pamsim.plots.identify import plot_dynamic_fit
 
 #: Relative finite-difference step in log-parameter space (0.1 % of each value).
 DIFF_STEP = 1e-3

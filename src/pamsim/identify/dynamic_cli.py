@@ -197,11 +197,11 @@ def run_fit_dynamic(args) -> int:
         fit_dynamic,
         parse_fit_names,
         parse_window,
-        plot_dynamic_fit,
     )
     from pamsim.io import atomic_write_text, json_text
     from pamsim.plots import save_figure
-    from pamsim.rig import PAPER_NRMSE_PCT
+    from pamsim.plots.identify import plot_dynamic_fit
+    from pamsim.run.rig import PAPER_NRMSE_PCT
     from pamsim.scenarios.rig import RigScenario
 
     names = parse_fit_names(args.fit)
@@ -263,7 +263,7 @@ def run_fit_dynamic(args) -> int:
 
 
 def _paper_bars_text() -> str:
-    from pamsim.rig import PAPER_NRMSE_PCT
+    from pamsim.run.rig import PAPER_NRMSE_PCT
 
     length = ", ".join(f"{bars['length']:g} % ({name})" for name, bars in PAPER_NRMSE_PCT.items())
     pressure = ", ".join(f"{bars['pressure']:g} % ({name})"
@@ -279,7 +279,7 @@ def run_rig(args) -> int:
     from pamsim.identify.timeseries import read_timeseries
     from pamsim.io import atomic_write, atomic_write_text, json_text
     from pamsim.plots import save_figure
-    from pamsim.rig import PAPER_NRMSE_PCT, simulate_rig
+    from pamsim.run.rig import PAPER_NRMSE_PCT, simulate_rig
     from pamsim.scenarios.rig import is_rig_scenario_file, load_rig_scenario
 
     if not is_rig_scenario_file(args.scenario):

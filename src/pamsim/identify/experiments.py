@@ -278,7 +278,7 @@ class RigExperiment(_Experiment):
     recorded command (a regulator's set point or a valve command) or with windows,
     each window is run from the record's state at its start (the mean of its first
     :data:`START_SAMPLES` samples: stroke and pressure at rest; the creep from the
-    pressures recorded before, :func:`pamsim.rig.creep_from_pressures`; the
+    pressures recorded before, :func:`pamsim.run.rig.creep_from_pressures`; the
     hysteresis carrying what the static law leaves unbalanced), under the record's
     command (a regulator's dead time reaching back before the window).
     """
@@ -364,7 +364,7 @@ class RigExperiment(_Experiment):
 
     def start_state(self, rig, window: Window) -> np.ndarray:
         """The record's state at a window's start (see the class)."""
-        from pamsim.rig import creep_from_pressures, rest_state
+        from pamsim.run.rig import creep_from_pressures, rest_state
 
         first = window.index[:START_SAMPLES]
         stroke = float(np.mean(self.data["stroke"][first])) if "stroke" in self.data else \
@@ -383,7 +383,7 @@ class RigExperiment(_Experiment):
         return rest_state(rig, gauge, stroke=stroke, creep=creep)
 
     def simulate(self, scenario, window: str = "fit") -> dict[str, np.ndarray]:
-        from pamsim.rig import delayed_commands, simulate_rig
+        from pamsim.run.rig import delayed_commands, simulate_rig
 
         rig = scenario.rig
         if not self.windowed:
@@ -433,7 +433,7 @@ class KneeExperiment(_Experiment):
             self.start_source = "the scenario's [start]"
         self.start_source += (f", over the first {self.rest_samples} samples (command 0)"
                               if self.rest_samples > 1 else ", at the first sample")
-        from pamsim.simulation import equilibrium_state
+        from pamsim.run.simulation import equilibrium_state
 
         try:
             equilibrium_state(plant, self.start_angle, self.mean_gauge_pressure)
@@ -458,7 +458,7 @@ class KneeExperiment(_Experiment):
         return 0.999 * m.slack_contraction * m.correction_k / eps  # eps_max = (...) / k
 
     def simulate(self, scenario, window: str = "fit") -> dict[str, np.ndarray]:
-        from pamsim.open_loop import simulate_open_loop
+        from pamsim.run.open_loop import simulate_open_loop
 
         s = scenario.simulation
         result = simulate_open_loop(scenario.plant, self.data.time, self.data["command"],

@@ -86,7 +86,7 @@ def synthetic_rig_record(rig: RigParams, times: np.ndarray, commands: np.ndarray
                          seed: int = 1) -> dict[str, np.ndarray]:
     """The record a logger would write: ``dt`` [ms], ``voltage`` [V], ``stroke`` [mm],
     ``pressure`` [bar gauge], noisy (seeded), from the rig at rest at atmospheric pressure."""
-    from pamsim.rig import simulate_rig
+    from pamsim.run.rig import simulate_rig
 
     run = simulate_rig(rig, times=times, commands=commands, command_before=0.0)
     rng = np.random.default_rng(seed)

@@ -10,7 +10,7 @@ for two linear models of the friction:
   (the knee holding still, joint rate well below ``w l0 / Rp``);
 - ``motion``: it does not (the Coulomb force saturated at ``Cc``, as while tracking).
 
-Whether the loop *oscillates* is measured on a run (:func:`pamsim.diagnostics.oscillation`,
+Whether the loop *oscillates* is measured on a run (:func:`pamsim.checks.diagnostics.oscillation`,
 the definition ``run`` and ``compare`` use too): ``analyse_loop(..., measure=True)``, as
 ``pamsim analyse`` calls it, runs the scenario and reports that verdict beside the linear
 one, with a sentence on how they relate (:func:`verdict_text`): a loop linearised as
@@ -265,7 +265,7 @@ def analyse_loop(scenario, angle: float | None = None, *, valve_side: str = "mea
 
     With ``measure``, the scenario is also run (as ``pamsim run`` runs it) and the
     document gets a ``"measured"`` entry: the verdict of
-    :func:`pamsim.diagnostics.oscillation` on that run, the one definition of
+    :func:`pamsim.checks.diagnostics.oscillation` on that run, the one definition of
     oscillation ``run`` and ``compare`` report too, and a sentence on how it relates
     to the linear verdict (:func:`verdict_text`).
 
@@ -348,10 +348,10 @@ def measured_oscillation(scenario) -> dict:
     """Run ``scenario`` and return the measured oscillation verdict as a JSON entry.
 
     The run and the verdict are those of ``pamsim run`` (the scenario's reference over
-    its duration; :func:`pamsim.diagnostics.loop_health`), so the two commands give
+    its duration; :func:`pamsim.checks.diagnostics.loop_health`), so the two commands give
     the same verdict on the same scenario.
     """
-    from pamsim.diagnostics import loop_health
+    from pamsim.checks.diagnostics import loop_health
 
     health = loop_health(scenario.run(), scenario.controller)
     return {**health.oscillation.as_dict(), "saturation_share": health.saturation_share,
@@ -364,7 +364,7 @@ def verdict_text(document: dict) -> str:
     """How the linear verdict (the two friction models) and the measured one relate.
 
     The linear models say whether small deviations about the rest state grow; the
-    measurement (:func:`pamsim.diagnostics.oscillation`) whether the nonlinear loop,
+    measurement (:func:`pamsim.checks.diagnostics.oscillation`) whether the nonlinear loop,
     run on the scenario's reference, keeps a ripple. Where the linearised loop is
     unstable and the run settles into a limit cycle, both say the loop oscillates;
     the sentence says which case holds.

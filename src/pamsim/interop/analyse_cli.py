@@ -81,8 +81,8 @@ def run_analyse_command(args) -> int:
     except ImportError as error:
         raise ValueError(f"pamsim analyse needs python-control ({error}); install it with "
                          "pip install -e '.[control]'") from None
+    from pamsim.checks.preflight import preflight
     from pamsim.io import atomic_write, atomic_write_text, json_text
-    from pamsim.preflight import preflight
 
     preflight(scenario, str(args.scenario))  # the run that measures the oscillation
     angle = None if args.angle_deg is None else math.radians(args.angle_deg)

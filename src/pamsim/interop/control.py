@@ -5,7 +5,7 @@ parameter sets, for classical control design with python-control [1]_:
 
 - :func:`linearise`: a :class:`control.StateSpace` about a true rest state of the
   knee (valve closed, pressures that hold the joint, from
-  :func:`pamsim.simulation.equilibrium_state`), from careful finite differences of
+  :func:`pamsim.run.simulation.equilibrium_state`), from careful finite differences of
   the plant's right-hand side (:func:`pamsim.studies.analysis.linearise`, whose docstring
   says which states are left out and why, and what the Coulomb friction and the
   valve's closed centre do to a linear model).
@@ -50,8 +50,8 @@ except ImportError as error:  # pragma: no cover - depends on the environment
     raise ImportError("pamsim.interop.control needs python-control: pip install -e "
                       "'.[control]' from a clone of pamsim (or pip install control)") from error
 
-from pamsim.controllers.pid import PID
-from pamsim.params import KneeParams, PIDParams, StartParams
+from pamsim.controllers.pid import PID, PIDParams
+from pamsim.params import KneeParams, StartParams
 from pamsim.plants.knee import (
     EXTERNAL_TORQUE,
     N_INPUTS,
@@ -66,7 +66,7 @@ from pamsim.plants.knee import (
     pack,
     rhs_into,
 )
-from pamsim.simulation import SimulationError, equilibrium_state
+from pamsim.run.simulation import SimulationError, equilibrium_state
 from pamsim.studies import analysis
 from pamsim.studies.analysis import (
     EXTERNAL_TORQUE_INPUT,
@@ -329,7 +329,7 @@ def as_nlsys(system, *, name: str = "knee") -> ct.NonlinearIOSystem:
     Notes
     -----
     A state where the right-hand side is not finite (a pressure at or below zero)
-    raises :class:`~pamsim.simulation.SimulationError` naming the state, rather than
+    raises :class:`~pamsim.run.simulation.SimulationError` naming the state, rather than
     letting NaN flow into the solver. The model's other validity limits (a pressure
     above supply, a stretched muscle) are checked by pamsim's own engines, not here:
     an ODE solver probes states it does not keep.

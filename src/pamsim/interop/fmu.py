@@ -6,7 +6,7 @@ itself: every ``fmi2DoStep`` integrates the plant over the communication step wi
 pamsim's compiled loop (:func:`pamsim.engine.loop.advance_batch`, the inputs held
 over the step as the table controller holds a recorded command), in the fewest
 equal steps no longer than ``simulation.time_step_s``, as
-:func:`pamsim.open_loop.simulate_open_loop` integrates a recorded command. So the
+:func:`pamsim.run.open_loop.simulate_open_loop` integrates a recorded command. So the
 FMU needs a Python with pamsim installed (and, in a host that is not itself Python,
 that Python's ``libpython`` loadable: see the README).
 
@@ -60,8 +60,8 @@ from pamsim.interop.air import supply_draw
 from pamsim.io import atomic_write, json_text
 from pamsim.params import BAR
 from pamsim.plants import knee
+from pamsim.run.simulation import WHOLE_STEP_TOLERANCE, equilibrium_state, resolve_method
 from pamsim.scenarios import ConfigError, Scenario, validate_scenario
-from pamsim.simulation import WHOLE_STEP_TOLERANCE, equilibrium_state, resolve_method
 from pamsim.units import ANR_DENSITY, DEG, normal_litres
 
 #: Name of the FMU's model (and of its binaries) and of the scenario file it carries.

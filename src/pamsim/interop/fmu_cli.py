@@ -10,7 +10,7 @@ def _cmd_export_fmu(args) -> int:
     except ImportError as error:
         raise ValueError(f"export-fmu needs pythonfmu ({error}): install pamsim with its fmi "
                          f"extra, pip install -e '.[fmi]' from a clone") from None
-    from pamsim.cli import check_out_folder
+    from pamsim.io import check_out_folder
     from pamsim.scenarios import load_scenario
 
     out = Path(args.fmu)

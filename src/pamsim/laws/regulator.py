@@ -9,7 +9,7 @@ or vents it to the atmosphere until the outlet pressure equals it. Modelled as
    above a dead zone ``u0`` (the regulator vents fully below it, a VPPM's
    "zero-point suppression"), saturated at the top of its range and at supply;
 2. **transport delay** of the command (applied to the command signal, see
-   :func:`pamsim.rig.delayed_commands`);
+   :func:`pamsim.run.rig.delayed_commands`);
 3. **pilot lag** (:func:`pilot_rate`): the control pressure follows the set
    pressure with a first-order lag whose time constant differs for filling and
    exhausting;

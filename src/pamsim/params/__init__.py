@@ -13,9 +13,11 @@ pressures, inertia, PID gains and rate) has its reasoning in the ``source`` of
 its field, repeated in every ``report.md``.
 
 Every set is importable from here; they live in :mod:`pamsim.params.base` (:class:`Params`,
-:func:`quantity`), :mod:`pamsim.params.knee` (the knee, its muscles, air, valve and PID),
+:func:`quantity`), :mod:`pamsim.params.knee` (the knee, its muscles, air and valve),
 :mod:`pamsim.params.simulation` (how a run integrates and where it starts) and
-:mod:`pamsim.params.rig` (the single-muscle rig).
+:mod:`pamsim.params.rig` (the single-muscle rig). Each controller's set lives beside
+its controller (:class:`~pamsim.controllers.pid.PIDParams` in :mod:`pamsim.controllers.pid`,
+also ``pamsim.PIDParams``).
 """
 from __future__ import annotations
 
@@ -28,11 +30,9 @@ from pamsim.params.base import (
 )
 from pamsim.params.knee import (
     STATIC_LAW_FIELDS,
-    TUNING,
     JointParams,
     KneeParams,
     MuscleParams,
-    PIDParams,
     PneumaticParams,
     ValveParams,
     iso6358_ratio_problem,

@@ -60,7 +60,7 @@ class Params(BaseModel):
         try:
             copied = type(self).model_validate(data)
         except ValidationError as error:
-            from pamsim.scenarios import describe_error
+            from pamsim.config_io import describe_error
 
             raise ParameterError(f"{type(self).__name__}.model_copy",
                                  [describe_error(e, type(self)) for e in error.errors()]) from None

@@ -9,7 +9,7 @@ from typing import Literal
 
 from pydantic import BaseModel, model_validator
 
-from pamsim.params.base import Params, SampleRate, quantity
+from pamsim.params.base import Params, quantity
 from pamsim.units import BAR
 
 #: Each static law's coefficients (its :class:`~pamsim.laws.static_models.StaticLaw`
@@ -427,35 +427,5 @@ class KneeParams(Params):
         return self
 
 
-TUNING = ("not in the paper: tuned on the four Table II trajectories for the smallest worst "
-          "NRMSE / paper NRMSE (0.75) that stays below 0.9 with kp or kd changed by 20 %; "
-          "kp / kd above about 105 1/s makes the loop oscillate")
-
-
-class PIDParams(Params, SampleRate):
-    """Discrete PID on the joint angle driving the valve command."""
-
-    kind: Literal["pid"] = quantity("pid", "-", "Controller", "paper Section IV (PID)")
-    kp_per_rad: float = quantity(
-        7.0, "1/rad", "Proportional gain (valve command per rad)", TUNING, ge=0.0, le=1.0e4)
-    ki_per_rad_s: float = quantity(1.0, "1/(rad s)", "Integral gain", TUNING, ge=0.0, le=1.0e5)
-    kd_s_per_rad: float = quantity(0.085, "s/rad", "Derivative gain, on the measurement",
-                                   TUNING, ge=0.0, le=1.0e3)
-    derivative_filter_hz: float = quantity(
-        200.0, "Hz", "Cut-off of the first-order filter on the derivative",
-        "a fifth of the sample rate: filters sensor noise, adds little lag below 20 Hz",
-        ge=0.1, le=1.0e5)
-    derivative_setpoint_weight: float = quantity(
-        0.0, "-", "Set-point weight c of the derivative, D acts on c r - y (0: measurement only)",
-        "Astrom & Hagglund 2006; 0 keeps reference steps from kicking the valve", ge=0.0, le=1.0)
-    sample_rate_hz: float = quantity(1000.0, "Hz", "Controller sample rate",
-                                     "not in the paper: 1 kHz, typical of a joint controller",
-                                     ge=1.0, le=1.0e5)
-    output_min: float = quantity(-1.0, "-", "Lower output limit (valve command)", "valve range",
-                                 ge=-1.0, le=0.0)
-    output_max: float = quantity(1.0, "-", "Upper output limit (valve command)", "valve range",
-                                 ge=0.0, le=1.0)
-
-
-__all__ = ["STATIC_LAW_FIELDS", "TUNING", "JointParams", "KneeParams", "MuscleParams",
-           "PIDParams", "PneumaticParams", "ValveParams", "iso6358_ratio_problem"]
+__all__ = ["STATIC_LAW_FIELDS", "JointParams", "KneeParams", "MuscleParams",
+           "PneumaticParams", "ValveParams", "iso6358_ratio_problem"]

@@ -43,7 +43,7 @@ supply through ``u`` of the valve's area, ``u < 0`` to exhaust; the paper's on/o
 valve opened at t = 0 is ``u = 1`` from t = 0), or with a pressure regulator
 (:mod:`pamsim.laws.regulator`) its set-point signal [V]; ``u[1]`` is not used. The
 regulator's transport delay acts on the command signal before it reaches the
-plant (:func:`pamsim.rig.delayed_commands`). The plant protocol is that of
+plant (:func:`pamsim.run.rig.delayed_commands`). The plant protocol is that of
 :mod:`pamsim.plants.knee`.
 """
 from __future__ import annotations

@@ -33,24 +33,26 @@ from pamsim.config_io import (
     MAX_NAME_LENGTH,
     MAX_PATH_LENGTH,
     ConfigError,
+    field_range,
+    model_classes,
     parse_toml,
     read_config_text,
     shorten,
     shown,
 )
+from pamsim.config_io import describe_error as _describe_error
 from pamsim.controllers import ControllerParams
+from pamsim.controllers.pid import PIDParams
 from pamsim.disturbances import Disturbances, ModelMismatch
-from pamsim.params import (
-    BAR,
-    KneeParams,
-    Params,
-    PIDParams,
-    SimulationParams,
-    StartParams,
-    quantity,
+from pamsim.params import BAR, KneeParams, Params, SimulationParams, StartParams, quantity
+from pamsim.references import (
+    GaitReference,
+    Reference,
+    SineReference,
+    SquareReference,
+    TriangleReference,
 )
-from pamsim.references import Reference, SineReference
-from pamsim.simulation import simulate
+from pamsim.run.simulation import simulate
 
 SCHEMA_VERSION = 1
 
@@ -143,7 +145,7 @@ class Scenario(Params):
         return with_values(self, values, source)
 
     def run(self, engine: str = "compiled", **overrides):
-        """Simulate this scenario; keyword ``overrides`` go to :func:`~pamsim.simulation.simulate`."""
+        """Simulate this scenario; keyword ``overrides`` go to :func:`~pamsim.run.simulation.simulate`."""
         s, start = self.simulation, self.start
         kwargs = dict(duration=s.duration_s, time_step=s.time_step_s, method=s.method,
                       start_angle=None if start.angle_deg is None else math.radians(start.angle_deg),
@@ -199,7 +201,7 @@ def _set_dotted(data: dict, current, model, parts: list[str], value, key: str) -
         return None
     fields = model.model_fields if model is not None else {}
     info = fields.get(part)
-    candidates = _unwrap(info.annotation) if info is not None else []
+    candidates = model_classes(info.annotation) if info is not None else []
     if info is not None and not candidates:
         if typing.get_origin(info.annotation) is dict or info.annotation is dict:
             table = data.get(part, getattr(current, part, None))
@@ -265,122 +267,13 @@ def validate_scenario(data: dict, source: str = "<dict>") -> Scenario:
         raise ConfigError(source, [describe_error(e) for e in error.errors()]) from None
 
 
-def _unwrap(annotation):
-    """The model classes an annotation may hold (through Optional, Union, Annotated)."""
-    origin = typing.get_origin(annotation)
-    if origin is typing.Annotated:
-        return _unwrap(typing.get_args(annotation)[0])
-    if origin in (typing.Union, getattr(__import__("types"), "UnionType", None)):
-        out = []
-        for arg in typing.get_args(annotation):
-            out.extend(_unwrap(arg))
-        return out
-    if isinstance(annotation, type) and issubclass(annotation, BaseModel):
-        return [annotation]
-    return []
-
-
-def _field_at(loc: tuple, root: type[BaseModel]):
-    """(model class, field name) that an error location points to, if any."""
-    model, field = root, None
-    parts = list(loc)
-    while parts:
-        part = parts.pop(0)
-        if not isinstance(part, str) or part not in model.model_fields:
-            return model, None
-        field = part
-        candidates = _unwrap(model.model_fields[part].annotation)
-        if not candidates or not parts:
-            return model, field
-        if len(candidates) == 1:
-            model = candidates[0]
-        else:  # a discriminated union: the next part is the tag
-            tag = parts.pop(0)
-            by_tag = {c.model_fields["kind"].default: c for c in candidates}
-            if tag not in by_tag:
-                return model, field
-            model = by_tag[tag]
-        field = None
-    return model, field
-
-
-def _shown_location(loc: tuple, root: type[BaseModel]) -> tuple[str, list[str] | None]:
-    """The dotted location without discriminated-union tags, and the tags allowed at
-    the union the location ends in (None elsewhere)."""
-    model, shown, parts = root, [], list(loc)
-    while parts:
-        part = parts.pop(0)
-        shown.append(shorten(str(part), 60))
-        if not isinstance(part, str) or model is None or part not in model.model_fields:
-            model = None
-            continue
-        candidates = _unwrap(model.model_fields[part].annotation)
-        if len(candidates) > 1:
-            tags = [c.model_fields["kind"].default for c in candidates]
-            if parts and parts[0] in tags:
-                model = candidates[tags.index(parts.pop(0))]
-                continue
-            if not parts:
-                return ".".join(shown), tags
-            model = None
-        else:
-            model = candidates[0] if candidates else None
-    return ".".join(shown), None
-
-
-def _bound(value) -> str:
-    """A bound as people read it: the largest 64-bit integer as ``2^63 - 1``."""
-    return "2^63 - 1" if isinstance(value, int) and value == 2**63 - 1 else str(value)
-
-
-def field_range(model: type[BaseModel], name: str) -> str:
-    """Human-readable allowed range of a field, with its unit: ``(0, 100] mm``."""
-    info = model.model_fields[name]
-    unit = (info.json_schema_extra or {}).get("unit", "")
-    unit = "" if unit in ("-", "") else f" {unit}"
-    low = high = None
-    for item in info.metadata:
-        for attr, bracket in (("gt", "("), ("ge", "[")):
-            if getattr(item, attr, None) is not None:
-                low = f"{bracket}{_bound(getattr(item, attr))}"
-        for attr, bracket in (("lt", ")"), ("le", "]")):
-            if getattr(item, attr, None) is not None:
-                high = f"{_bound(getattr(item, attr))}{bracket}"
-    if low is None and high is None:
-        return unit.strip() or "no bound"
-    return f"{low or '(-inf'}, {high or 'inf)'}{unit}"
-
-
 def describe_error(error: dict, root: type[BaseModel] | None = None) -> str:
     """One line for one pydantic error: where, what was given, what is allowed.
 
-    ``root`` is the model that was validated (default: :class:`Scenario`).
+    ``root`` is the model that was validated (default: :class:`Scenario`); see
+    :func:`pamsim.config_io.describe_error`.
     """
-    loc = tuple(error["loc"])
-    model, field = _field_at(loc, Scenario if root is None else root)
-    kind = error["type"]
-    shown_loc, tags = _shown_location(loc, Scenario if root is None else root)
-    if kind == "extra_forbidden":
-        allowed = ", ".join(model.model_fields)
-        return f"{shown_loc}: unknown key; allowed keys here: {allowed}"
-    if kind == "union_tag_invalid" or kind == "union_tag_not_found":
-        return f"{shown_loc}: 'kind' must be one of {', '.join(tags or [])}"
-    if kind == "value_error":
-        return f"{shown_loc or 'scenario'}: {error['msg'].removeprefix('Value error, ')}"
-    given = error.get("input")
-    given_text = "" if isinstance(given, dict) else f" = {shown(given)}"
-    if field is not None and field in model.model_fields:
-        info = model.model_fields[field]
-        unit = (info.json_schema_extra or {}).get("unit", "-")
-        doc = info.description or field
-        if kind in ("greater_than", "greater_than_equal", "less_than", "less_than_equal"):
-            return f"{shown_loc}{given_text}: out of range; allowed {field_range(model, field)} ({doc})"
-        if kind == "missing":
-            return f"{shown_loc}: required ({doc}, unit {unit})"
-        return f"{shown_loc}{given_text}: {error['msg']} (field: {doc}; unit {unit}; allowed " \
-               f"{field_range(model, field)})"
-    message = error["msg"].removeprefix("Value error, ")
-    return f"{shown_loc or 'scenario'}: {message}"
+    return _describe_error(error, Scenario if root is None else root)
 
 
 _TOML_ESCAPES = {'"': '\\"', "\\": "\\\\", "\b": "\\b", "\t": "\\t", "\n": "\\n",
@@ -539,6 +432,17 @@ DEFAULT_KINDS = ("square", "triangle", "sine", "gait", "table")
 EXAMPLE_TABLE = "examples/step_table.csv"
 
 
+def paper_scenarios(base: Scenario | None = None) -> dict[str, Scenario]:
+    """The four Table II scenarios: ``base`` with each reference of pamsim's Table II conventions
+    (square, triangle, sine, gait; :mod:`pamsim.studies.paper` runs them)."""
+    base = base or Scenario()
+    references = {"square": SquareReference(), "triangle": TriangleReference(),
+                  "sine": SineReference(), "gait": GaitReference()}
+    return {name: base.model_copy(update={"name": f"knee-{name}", "reference": ref,
+                                          "description": f"Paper Table II, {name} trajectory"})
+            for name, ref in references.items()}
+
+
 def dump_defaults(kind: str = "sine") -> str:
     """The scenario ``pamsim defaults --reference KIND`` prints: every default written out.
 
@@ -554,8 +458,6 @@ def dump_defaults(kind: str = "sine") -> str:
     ValueError
         For a kind not in :data:`DEFAULT_KINDS`.
     """
-    from pamsim.studies.paper import paper_scenarios
-
     if kind not in DEFAULT_KINDS:
         raise ValueError(f"--reference: unknown kind {kind!r}; choose from "
                          f"{', '.join(DEFAULT_KINDS)}")

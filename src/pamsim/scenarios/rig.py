@@ -39,7 +39,7 @@ from pydantic import ValidationError
 
 from pamsim.config_io import MAX_DESCRIPTION_LENGTH, ConfigError, parse_toml, read_config_text
 from pamsim.params import Params, RigParams, quantity
-from pamsim.rig import paper_rig_tests
+from pamsim.run.rig import paper_rig_tests
 from pamsim.scenarios import _split, describe_error, toml_section, toml_value
 
 RIG_SCHEMA_VERSION = 1
@@ -137,7 +137,7 @@ def dump_rig_scenario(scenario: RigScenario, sources: dict[str, str] | None = No
 
 
 def paper_rig_scenarios() -> dict[str, RigScenario]:
-    """The three tests of the paper's Section III (:func:`pamsim.rig.paper_rig_tests`) as
+    """The three tests of the paper's Section III (:func:`pamsim.run.rig.paper_rig_tests`) as
     scenarios, keyed by the stem of their example file (``rig_30kg_4bar`` ...)."""
     stems = ("rig_30kg_4bar", "rig_20kg_3bar", "rig_1p5kg_5bar")
     return {stem: RigScenario(description=f"Paper Section III: {test.name}", rig=test)

@@ -1,7 +1,7 @@
 """Linearisation of the knee about a rest state: the matrices a control designer starts from.
 
 ``dx/dt ~ A (x - x0) + B (u - u0)`` about a rest state ``x0`` of
-:func:`~pamsim.simulation.equilibrium_state` with the valve(s) closed, by central
+:func:`~pamsim.run.simulation.equilibrium_state` with the valve(s) closed, by central
 differences of the same compiled right-hand side the engines integrate
 (:func:`pamsim.plants.knee.rhs_into`), each state perturbed by a step scaled to it.
 
@@ -334,7 +334,7 @@ def linearise(plant: KneeParams, x0: np.ndarray, relative_step: float = RELATIVE
         with an opening lag; without a dead band.
     x0 : array_like, shape (8,)
         A rest state (``omega = 0``, valves closed), e.g. from
-        :func:`~pamsim.simulation.equilibrium_state`.
+        :func:`~pamsim.run.simulation.equilibrium_state`.
     relative_step : float
         Central-difference step relative to each state's scale (see the module).
     valve_side : {"mean", "positive", "negative"} or a pair of them
@@ -438,4 +438,4 @@ def check_rest_state(x0: np.ndarray, p: np.ndarray) -> None:
         raise ValueError(
             f"x0 is not a rest state: d omega/dt = {dx[OMEGA]:.4g} rad/s^2, dp/dt = "
             f"{dx[P_FLEXOR]:.4g}, {dx[P_EXTENSOR]:.4g} Pa/s (use "
-            "pamsim.simulation.equilibrium_state)")
+            "pamsim.run.simulation.equilibrium_state)")

@@ -26,8 +26,8 @@ from pathlib import Path
 
 import numpy as np
 
-from pamsim.batch import simulate_batch
 from pamsim.io import json_text
+from pamsim.run.batch import simulate_batch
 from pamsim.studies.paper import paper_scenarios
 
 AGREEMENT_DEG = 0.01

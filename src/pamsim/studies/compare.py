@@ -21,7 +21,7 @@ changes to the plant, its disturbances and the controller's model)::
 
 Relative paths in the file (``scenario``, a reference's ``file``) resolve from the
 file's folder, as in scenarios and sweeps. Every run is checked before any is
-integrated, as ``pamsim run`` checks a scenario (:func:`pamsim.preflight.preflight`:
+integrated, as ``pamsim run`` checks a scenario (:func:`pamsim.checks.preflight.preflight`:
 a controller that does not fit the valve layout, a start the muscles cannot hold, a
 duration that is no whole number of control periods), each problem named by its
 controller, reference and case; ``pamsim check`` runs the same checks on a
@@ -32,7 +32,7 @@ group that fails is reported on its runs' rows and the others still finish.
 
 The results are ``compare.csv`` (one row per run, with Table II's metrics, the step
 response, the valve's saturation, the air drawn from the supply, the command's
-roughness and the oscillation verdict of :func:`pamsim.diagnostics.oscillation`, the
+roughness and the oscillation verdict of :func:`pamsim.checks.diagnostics.oscillation`, the
 one ``pamsim run`` reports), ``compare.png`` (NRMSE and air, as bars),
 ``compare_traces.png`` (every controller's angle over each reference and case,
 overlaid on the reference) and, for each reference and case, the winner's scenario
@@ -126,7 +126,7 @@ def load_compare(path: str | Path) -> list[Run]:
 
 def load_compare_spec(path: str | Path) -> tuple[CompareSpec, list[Run]]:
     """The comparison file's table and its runs, every run checked as ``pamsim run``
-    checks a scenario before integrating (:func:`pamsim.preflight.preflight`).
+    checks a scenario before integrating (:func:`pamsim.checks.preflight.preflight`).
 
     Raises
     ------
@@ -134,7 +134,7 @@ def load_compare_spec(path: str | Path) -> tuple[CompareSpec, list[Run]]:
         Naming the file and, for each problem of a run, its controller, reference and
         case labels.
     """
-    from pamsim.preflight import preflight
+    from pamsim.checks.preflight import preflight
 
     path = Path(path)
     source = str(path)
@@ -198,14 +198,14 @@ def run_label(controller: str, reference: str, case: str) -> str:
 
 
 def compare_warnings(runs: list[Run]) -> list[str]:
-    """The reach warnings ``pamsim run`` prints (:func:`pamsim.diagnostics.reference_warnings`),
+    """The reach warnings ``pamsim run`` prints (:func:`pamsim.checks.diagnostics.reference_warnings`),
     once per distinct warning, each with the runs it concerns.
 
     The reach depends on the plant (the case) and the reference, not on the controller,
     so a warning names the reference and case, and the controllers only where not
     every one is concerned.
     """
-    from pamsim.diagnostics import reference_warnings
+    from pamsim.checks.diagnostics import reference_warnings
 
     controllers = list(dict.fromkeys(r.controller for r in runs))
     found: dict[str, dict[tuple[str, str], list[str]]] = {}
@@ -284,7 +284,7 @@ def run_compare(runs: list[Run], progress: bool = True) -> list[dict]:
     """
     from tqdm import tqdm
 
-    from pamsim.batch import simulate_batch
+    from pamsim.run.batch import simulate_batch
 
     rows: list[dict | None] = [None] * len(runs)
     traced = set(traced_pairs(runs))
@@ -353,7 +353,7 @@ def _run_message(batch, j: int) -> str:
 
 def _row(run: Run, batch, j: int, trace: bool = False) -> dict:
     """The row of ``run``, the ``j``-th of ``batch``; with ``trace``, its angle trace too."""
-    from pamsim.diagnostics import oscillation
+    from pamsim.checks.diagnostics import oscillation
 
     if batch.failed[j]:
         return _failed_row(run, _run_message(batch, j))

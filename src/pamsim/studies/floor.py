@@ -33,7 +33,7 @@ from pamsim.controllers import table
 from pamsim.engine.dispatch import kernel
 from pamsim.plants import knee
 from pamsim.references import SquareReference
-from pamsim.simulation import (
+from pamsim.run.simulation import (
     SimulationError,
     equilibrium_state,
     no_disturbances,

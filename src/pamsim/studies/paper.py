@@ -18,10 +18,10 @@ from pamsim.io import atomic_write, atomic_write_text
 from pamsim.laws.muscle import tondu_lopez_force
 from pamsim.metrics import TrackingMetrics
 from pamsim.params import BAR, MuscleParams
-from pamsim.references import GaitReference, SineReference, SquareReference, TriangleReference
-from pamsim.rig import paper_rig_tests, simulate_rig
-from pamsim.scenarios import Scenario, dump_scenario, parameter_rows
-from pamsim.simulation import SimulationError
+from pamsim.references import GaitReference
+from pamsim.run.rig import paper_rig_tests, simulate_rig
+from pamsim.run.simulation import SimulationError
+from pamsim.scenarios import Scenario, dump_scenario, paper_scenarios, parameter_rows
 
 #: The paper's Table II: RMSE [deg], maximum absolute error [deg], NRMSE [%].
 PAPER_TABLE_II = {
@@ -35,16 +35,6 @@ TRAJECTORIES = ("square", "triangle", "sine", "gait")
 FIG5_MUSCLE = MuscleParams(rest_length_m=0.30, radius_mm=7.0, braid_angle_deg=20.0,
                            correction_k=1.3)
 FIG5_PRESSURES_BAR = (1.0, 2.0, 3.0, 4.0, 5.0)
-
-
-def paper_scenarios(base: Scenario | None = None) -> dict[str, Scenario]:
-    """The four Table II scenarios: ``base`` with each reference of pamsim's Table II conventions."""
-    base = base or Scenario()
-    references = {"square": SquareReference(), "triangle": TriangleReference(),
-                  "sine": SineReference(), "gait": GaitReference()}
-    return {name: base.model_copy(update={"name": f"knee-{name}", "reference": ref,
-                                          "description": f"Paper Table II, {name} trajectory"})
-            for name, ref in references.items()}
 
 
 @dataclass(frozen=True)

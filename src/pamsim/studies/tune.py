@@ -26,11 +26,11 @@ from pathlib import Path
 
 import numpy as np
 
-from pamsim.batch import simulate_batch
 from pamsim.params.base import field_bounds, field_owner
 from pamsim.references import GaitReference, SineReference, SquareReference, TriangleReference
+from pamsim.run.batch import simulate_batch
+from pamsim.run.simulation import SimulationError
 from pamsim.scenarios import Scenario, dump_scenario
-from pamsim.simulation import SimulationError
 
 #: References of the paper's Table II, by name (pamsim's conventions).
 STANDARD_REFERENCES = {"square": SquareReference(), "triangle": TriangleReference(),

@@ -75,7 +75,7 @@ Output folder, :func:`run_sweep`:
     drawn from the supply [normal litres, ISO 8778]) and ``valve_saturation_pct`` (the
     share of control instants with a valve command at its limit [%]), both as ``pamsim
     compare`` counts them, and ``oscillating`` (True/False: a sustained ripple of the angle
-    that the reference does not ask for, :func:`pamsim.diagnostics.oscillation`, the
+    that the reference does not ask for, :func:`pamsim.checks.diagnostics.oscillation`, the
     verdict ``pamsim run`` reports; empty when the run is too short to judge: its second
     half under 0.5 s); these are empty for a failed run; then ``failed`` (True/False) and
     ``message`` (empty unless failed).
@@ -103,7 +103,7 @@ of the time left.
 Examples: ``examples/sweeps/sweep_valve_friction.toml`` (a grid over valve area and viscous
 friction) and ``examples/sweeps/sweep_uncertainty.toml`` (Monte Carlo, +-10 % on the plant).
 
-Execution: runs are grouped by what :func:`pamsim.batch.simulate_batch` needs them to share
+Execution: runs are grouped by what :func:`pamsim.run.batch.simulate_batch` needs them to share
 (duration, time step, method, pressure margin, controller rate) and run in chunks
 (``chunk_size``, 64 by default) in-process, or, given a Dask scheduler address, as tasks on a
 ``dask.distributed`` cluster whose workers have pamsim installed (and can read any reference

@@ -1,7 +1,7 @@
 """Running a sweep: chunks of runs, in-process or on a Dask cluster, into the sweep folder.
 
 :func:`run_sweep` locks and claims the folder, runs the runs missing from its results in
-chunks (:func:`run_chunk`, one call of :func:`pamsim.batch.simulate_batch` each) and writes
+chunks (:func:`run_chunk`, one call of :func:`pamsim.run.batch.simulate_batch` each) and writes
 the summary and, once the sweep is complete, the figure.
 """
 from __future__ import annotations
@@ -80,10 +80,10 @@ def run_row(run: int, scenario: Scenario, batch, j: int) -> tuple:
 
     The metrics are the batch's; ``air_use_NL`` and ``valve_saturation_pct`` are
     computed by the code of ``pamsim compare`` (:mod:`pamsim.studies.compare`), and
-    ``oscillating`` is the verdict of :func:`pamsim.diagnostics.oscillation`, the one
+    ``oscillating`` is the verdict of :func:`pamsim.checks.diagnostics.oscillation`, the one
     ``pamsim run`` reports: None (an empty cell) when the run is too short to judge.
     """
-    from pamsim.diagnostics import oscillation
+    from pamsim.checks.diagnostics import oscillation
     from pamsim.studies.compare import Run, _row
 
     compared = _row(Run("", "", "", scenario), batch, j)
@@ -100,12 +100,12 @@ def run_chunk(chunk: Chunk) -> list[tuple]:
     valve_saturation_pct, oscillating, failed, message)`` per run.
 
     Runs on a Dask worker as well as in-process. A chunk that
-    :func:`~pamsim.batch.simulate_batch` refuses as a whole (a run that cannot start at
+    :func:`~pamsim.run.batch.simulate_batch` refuses as a whole (a run that cannot start at
     rest, a duration that is not a whole number of control periods) is run one by one so
     that only the runs at fault are recorded as failed. A chunk whose trajectories would
     exceed :data:`MAX_TRAJECTORY_ROWS` instants is run in halves.
     """
-    from pamsim.batch import simulate_batch
+    from pamsim.run.batch import simulate_batch
 
     if not chunk.scenarios:
         return list(chunk.rows)
@@ -248,7 +248,7 @@ def run_sweep(sweep: Sweep, out: str | Path, *, scheduler: str | None = None,
         Address of a ``dask.distributed`` scheduler (``tcp://host:8786``); None runs the
         chunks in this process.
     chunk_size : int
-        Runs per call of :func:`~pamsim.batch.simulate_batch`, and per append.
+        Runs per call of :func:`~pamsim.run.batch.simulate_batch`, and per append.
     max_runs : int, optional
         Run at most this many of the missing runs, then stop (a later call continues).
     threads : int, optional

@@ -18,9 +18,9 @@ from typing import Any
 
 import numpy as np
 
-from pamsim.batch import METRIC_NAMES
 from pamsim.config_io import shorten
 from pamsim.io import atomic_write_text, json_text
+from pamsim.run.batch import METRIC_NAMES
 from pamsim.studies.sweep.spec import SWEEP_FORMAT, Sweep
 
 SPEC_FILE, RESULTS_FILE, SUMMARY_FILE, FIGURE_FILE = (
@@ -28,7 +28,7 @@ SPEC_FILE, RESULTS_FILE, SUMMARY_FILE, FIGURE_FILE = (
 #: Columns after the parameters': Table II's metrics, the air drawn from the supply [NL,
 #: ISO 8778] and the share of control instants with a valve command at its limit [%] (as
 #: ``pamsim compare`` counts them), whether the loop oscillated
-#: (:func:`pamsim.diagnostics.oscillation`, as ``pamsim run`` reports it; empty when the
+#: (:func:`pamsim.checks.diagnostics.oscillation`, as ``pamsim run`` reports it; empty when the
 #: run is too short to judge), then ``failed`` and ``message``.
 TAIL_COLUMNS = (*METRIC_NAMES, "air_use_NL", "valve_saturation_pct", "oscillating", "failed",
                 "message")

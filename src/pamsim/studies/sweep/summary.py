@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pamsim.batch import METRIC_NAMES
+from pamsim.run.batch import METRIC_NAMES
 from pamsim.studies.sweep.spec import Sweep
 from pamsim.studies.sweep.store import SUMMARY_FILE
 

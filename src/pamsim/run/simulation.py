@@ -2,7 +2,7 @@
 
 Model (plant parameters), controller, reference, integration method, step,
 control period and engine are orthogonal keyword arguments; the result is a
-:class:`~pamsim.result.SimulationResult`. A numerical failure raises
+:class:`~pamsim.run.result.SimulationResult`. A numerical failure raises
 :class:`SimulationError` with the time and the named state.
 """
 from __future__ import annotations
@@ -17,6 +17,7 @@ from typing import Literal
 import numpy as np
 
 from pamsim.controllers import CONTROLLERS, fit_problem
+from pamsim.controllers.pid import PIDParams
 from pamsim.engine import oracle
 from pamsim.engine.codegen import module_path
 from pamsim.engine.dispatch import kernel
@@ -28,7 +29,6 @@ from pamsim.params import (
     DEFAULT_PRESSURE_MARGIN,
     DEFAULT_TIME_STEP_S,
     KneeParams,
-    PIDParams,
     StartParams,
 )
 from pamsim.plants import knee
@@ -44,7 +44,7 @@ from pamsim.plants.knee import (
     static_force_gain,
 )
 from pamsim.references import reference_rows
-from pamsim.result import SimulationResult
+from pamsim.run.result import SimulationResult
 
 
 class SimulationError(RuntimeError):
@@ -429,7 +429,7 @@ def simulate(plant: KneeParams, controller: PIDParams, reference, *, duration: f
     plant : KneeParams
         The plant.
     controller
-        The controller's parameter set: :class:`~pamsim.params.PIDParams` or any
+        The controller's parameter set: :class:`~pamsim.controllers.pid.PIDParams` or any
         other of :data:`pamsim.controllers.CONTROLLERS` (picked by its ``kind``).
     reference
         Any reference of :mod:`pamsim.references` (``sample(t)`` in rad, and

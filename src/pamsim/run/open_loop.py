@@ -2,7 +2,7 @@
 
 The command is a sampled signal held between its samples, as a data logger records
 it; the run starts at rest at a given angle with pressures that hold the joint
-there (:func:`pamsim.simulation.equilibrium_state`), so a record that begins at rest
+there (:func:`pamsim.run.simulation.equilibrium_state`), so a record that begins at rest
 can be replayed through the model. Each sample interval is integrated by a whole
 number of equal steps of at most ``time_step`` (the fewest whose size does not
 exceed it; a ratio within 1e-6 of a whole number counts as whole, so timestamp
@@ -22,8 +22,8 @@ from pamsim.controllers import table
 from pamsim.engine.tableau import ButcherTableau
 from pamsim.params import DEFAULT_PRESSURE_MARGIN, DEFAULT_TIME_STEP_S, KneeParams, StartParams
 from pamsim.plants.knee import N_STATES, STATE_NAMES, pack
-from pamsim.result import SimulationResult
-from pamsim.simulation import (
+from pamsim.run.result import SimulationResult
+from pamsim.run.simulation import (
     PreparedRun,
     equilibrium_state,
     no_disturbances,
@@ -31,7 +31,7 @@ from pamsim.simulation import (
     steps_of,
 )
 
-#: An open-loop run is a :class:`~pamsim.result.SimulationResult` without a reference.
+#: An open-loop run is a :class:`~pamsim.run.result.SimulationResult` without a reference.
 OpenLoopResult = SimulationResult
 
 
@@ -75,7 +75,7 @@ def simulate_open_loop(plant: KneeParams, times, commands, *, start_angle: float
         two columns for the two 3/3 valves of ``valve.layout = "3/3-pair"``.
     start_angle : float
         Angle [rad] at which the run starts at rest, with pressures that hold it
-        (:func:`~pamsim.simulation.equilibrium_state`); required unless
+        (:func:`~pamsim.run.simulation.equilibrium_state`); required unless
         ``initial_state`` is given.
     mean_gauge_pressure : float or None
         Mean gauge pressure of the two muscles at the start [Pa]; None for half the

@@ -24,7 +24,7 @@ from pamsim.params import (
     KneeParams,
     StartParams,
 )
-from pamsim.simulation import plant_module, prepare_closed_loop, resolve_method
+from pamsim.run.simulation import plant_module, prepare_closed_loop, resolve_method
 
 METRIC_NAMES = ("rmse_deg", "mae_deg", "nrmse_pct")
 
@@ -93,7 +93,7 @@ def simulate_batch(plants, controllers, references, *, duration: float = DEFAULT
     references : reference or sequence of references
         Likewise (see :mod:`pamsim.references`).
     duration, time_step, method, pressure_margin
-        As in :func:`~pamsim.simulation.simulate`.
+        As in :func:`~pamsim.run.simulation.simulate`.
     start : StartParams or sequence of StartParams, optional
         Start of each run (default: at rest at the reference's first value).
     trajectories : bool

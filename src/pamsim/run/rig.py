@@ -27,7 +27,7 @@ from pamsim.controllers import table
 from pamsim.params import BAR, PneumaticParams
 from pamsim.params.rig import RigParams
 from pamsim.plants import rig as plant
-from pamsim.simulation import PreparedRun, SimulationError, run_prepared, steps_of
+from pamsim.run.simulation import PreparedRun, SimulationError, run_prepared, steps_of
 
 #: The paper's NRMSE [%] of its model against its measurements (Section III, Figs. 2-3),
 #: by test of :func:`paper_rig_tests`: the bar for a fit to a user's own rig.
@@ -39,7 +39,7 @@ PAPER_NRMSE_PCT = {
 
 
 class RigSimulationError(SimulationError):
-    """A rig test whose integration failed; a :class:`~pamsim.simulation.SimulationError`.
+    """A rig test whose integration failed; a :class:`~pamsim.run.simulation.SimulationError`.
 
     Attributes
     ----------
@@ -127,7 +127,7 @@ class RigResult:
         """A DataFrame with one column per signal, named ``<signal>_<unit>``."""
         import pandas as pd
 
-        from pamsim.result import column_name
+        from pamsim.run.result import column_name
 
         names = [n for n in self.names if n != "eps"]
         return pd.DataFrame({column_name(n, UNITS[n]): self[n] for n in names})
@@ -471,7 +471,7 @@ def simulate_rig(rig: RigParams, samples: int = 1001, *, times=None, supply=None
         supply trace, or a start state that does not exist.
     RigSimulationError
         If the integration leaves the model's validity (a
-        :class:`~pamsim.simulation.SimulationError`, so a RuntimeError).
+        :class:`~pamsim.run.simulation.SimulationError`, so a RuntimeError).
     """
     p = plant.pack(rig)
     regulator = rig.regulator

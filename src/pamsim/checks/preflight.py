@@ -1,10 +1,10 @@
 """What a run would refuse, found before it runs.
 
-:func:`~pamsim.simulation.simulate` refuses, before it integrates anything, a
+:func:`~pamsim.run.simulation.simulate` refuses, before it integrates anything, a
 duration that is not a whole number of control periods, a control period that is not
 a whole number of physics steps, and a start angle at which no muscle pressures hold
 the joint at rest. :func:`preflight` makes the same computations (the same functions:
-:func:`~pamsim.simulation.whole_ratio` and :func:`~pamsim.simulation.equilibrium_state`)
+:func:`~pamsim.run.simulation.whole_ratio` and :func:`~pamsim.run.simulation.equilibrium_state`)
 on a scenario and reports every refusal as a :class:`~pamsim.config_io.ConfigError`
 naming the fields involved, so that ``pamsim check`` rejects exactly what ``pamsim run``
 would reject before integrating. It also refuses runs too long to hold in memory
@@ -47,10 +47,10 @@ def preflight(scenario, source: str = "<scenario>") -> StartState:
     Raises
     ------
     ConfigError
-        With every reason :func:`~pamsim.simulation.simulate` would refuse the run
+        With every reason :func:`~pamsim.run.simulation.simulate` would refuse the run
         before integrating, each naming the fields involved.
     """
-    from pamsim.simulation import equilibrium_state, whole_ratio
+    from pamsim.run.simulation import equilibrium_state, whole_ratio
 
     problems = []
     sim, controller = scenario.simulation, scenario.controller

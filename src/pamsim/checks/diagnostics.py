@@ -268,7 +268,7 @@ OSCILLATION_DEFINITION = (
     "the reference's content there and the tracking error an octave below, and present "
     f"{100 * SUSTAINED_SHARE:.0f} % of the time or more; or, where the reference holds still "
     f"for {HOLD_MIN_S:g} s or more, in the second half of those holds "
-    "(pamsim.diagnostics.oscillation)")
+    "(pamsim.checks.diagnostics.oscillation)")
 
 
 def _power(x: np.ndarray, rate: float) -> tuple[np.ndarray, np.ndarray]:

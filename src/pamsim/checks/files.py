@@ -11,8 +11,8 @@ Four kinds of TOML file, told apart by their top-level keys:
 - anything else is a **knee scenario** (:mod:`pamsim.scenarios`; ``pamsim run``).
 
 A knee scenario is checked as ``pamsim run`` would check it before integrating
-(:func:`pamsim.preflight.preflight`), and a reference beyond the joint's reach is a
-warning (:func:`pamsim.diagnostics.reference_warnings`). A comparison file is checked
+(:func:`pamsim.checks.preflight.preflight`), and a reference beyond the joint's reach is a
+warning (:func:`pamsim.checks.diagnostics.reference_warnings`). A comparison file is checked
 as ``pamsim compare`` checks it: every run (controller x reference x case) built and
 checked as a scenario, with the reach warnings once each
 (:func:`pamsim.studies.compare.compare_warnings`). The summary line names the command
@@ -100,8 +100,8 @@ def check_file(path: str | Path) -> CheckReport:
                                  f"scenario (run it with "
                                  f"`{RUN_COMMANDS[kind].format(path=path)}`)",
                            compare_warnings(runs))
-    from pamsim.diagnostics import reference_warnings
-    from pamsim.preflight import preflight
+    from pamsim.checks.diagnostics import reference_warnings
+    from pamsim.checks.preflight import preflight
     from pamsim.scenarios import load_scenario
 
     scenario = load_scenario(path)
