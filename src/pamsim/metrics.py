@@ -125,17 +125,70 @@ def command_rms_rate(time, commands) -> float:
     return float(np.max(np.sqrt(np.mean(rates**2, axis=0))))
 
 
-def air_drawn(air_in_flexor, air_in_extensor, opening_flexor, opening_extensor) -> tuple:
-    """Air drawn from the supply by each muscle [kg].
+def interval_openings(opening_start, opening_end, held_command, lagged) -> np.ndarray:
+    """The valve openings over control intervals, by which :func:`on_supply` judges them.
+
+    An ideal valve opens to the command it holds over the interval (clipped to
+    [-1, 1]); a valve with an opening lag is judged by the mean of its opening at the
+    interval's two ends (its spool may cross the centre inside the interval).
+
+    Parameters
+    ----------
+    opening_start, opening_end : array_like (..., 2)
+        The states ``valve_opening``, ``valve_opening_extensor`` at each interval's ends.
+    held_command : array_like (..., 2)
+        The commands the valves held over it.
+    lagged : bool or array_like (...)
+        Whether each run's valve has an opening lag.
+    """
+    lagged = np.asarray(lagged)[..., None]
+    return np.where(lagged, 0.5 * (np.asarray(opening_start) + np.asarray(opening_end)),
+                    np.clip(held_command, -1.0, 1.0))
+
+
+def on_supply(openings, three_three_pair) -> np.ndarray:
+    """Whether each muscle's valve path is open to the supply over each interval.
+
+    With its own 3/3 valve a muscle is on the supply at opening > 0; with a 5/3 valve
+    (one command) the flexor is at ``u > 0`` and the extensor at ``u < 0``.
+
+    Parameters
+    ----------
+    openings : array_like (..., 2)
+        :func:`interval_openings` (the second column is read only for a 3/3 pair).
+    three_three_pair : bool or array_like (...)
+        Whether each run's valves are a 3/3 pair.
+
+    Returns
+    -------
+    ndarray of bool (..., 2): flexor, extensor.
+    """
+    openings = np.asarray(openings, dtype=np.float64)
+    first = openings[..., 0]
+    extensor = np.where(three_three_pair, openings[..., 1] > 0.0, first < 0.0)
+    return np.stack([first > 0.0, extensor], axis=-1)
+
+
+def air_drawn(air_in, openings, three_three_pair) -> tuple[float, float]:
+    """Air drawn from the supply by each muscle over a run [kg].
 
     Over each control interval a muscle whose valve path is open to the supply
-    (opening > 0 for its own valve; for a 5/3 valve, the flexor at ``u > 0`` and the
-    extensor at ``u < 0``, i.e. ``opening_extensor = -u``) takes all the air that
-    enters it from the supply, so the air drawn is the growth of the run's
-    quadrature state ``air_in_*`` over those intervals. ``opening_*`` holds one
-    value per interval (the held command, or the lagged opening's mean).
+    (:func:`on_supply`) takes all the air that enters it from the supply, so the air
+    drawn is the growth of the run's quadrature state ``air_in_*`` over those
+    intervals; air pushed back into the supply line counts as negative. This is the
+    one rule behind every air figure pamsim reports (``pamsim run``, ``compare``,
+    ``sweep``, the page, the Gymnasium environments and the FMU).
+
+    Parameters
+    ----------
+    air_in : array_like (n + 1, 2)
+        ``air_in_flexor``, ``air_in_extensor`` [kg] at the n + 1 instants.
+    openings : array_like (n, 2)
+        :func:`interval_openings` over the n intervals between them.
+    three_three_pair : bool
+        Whether the valves are a 3/3 pair.
     """
-    flexor = np.diff(np.asarray(air_in_flexor, dtype=np.float64))
-    extensor = np.diff(np.asarray(air_in_extensor, dtype=np.float64))
-    return (float(np.sum(flexor[np.asarray(opening_flexor) > 0.0])),
-            float(np.sum(extensor[np.asarray(opening_extensor) > 0.0])))
+    gained = np.diff(np.asarray(air_in, dtype=np.float64), axis=0)
+    supplied = on_supply(openings, three_three_pair)
+    return (float(np.sum(gained[:, 0][supplied[:, 0]])),
+            float(np.sum(gained[:, 1][supplied[:, 1]])))

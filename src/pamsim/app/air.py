@@ -29,7 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from pamsim.laws.iso6358 import ANR_DENSITY
-from pamsim.metrics import air_drawn
+from pamsim.metrics import air_drawn, interval_openings
 from pamsim.plants.knee import VALVE_TIME_CONSTANT
 
 #: Mass of one normal litre of air at ISO 8778 reference conditions [kg].
@@ -67,15 +67,13 @@ def air_use(result) -> AirUse:
     -------
     AirUse
     """
-    lagged = result.params[VALVE_TIME_CONSTANT] > 0.0
-
-    def opening(state, command):
-        if lagged:
-            o = result[state]
-            return 0.5 * (o[:-1] + o[1:])
-        return np.clip(result[command][:-1], -1.0, 1.0)  # held from each instant on
-
-    first = opening("valve_opening", "command")
-    # each 3/3 valve fills its own muscle when its opening is > 0; a 5/3 at u < 0
-    second = opening("valve_opening_extensor", "command_extensor") if result.two_valves else -first
-    return AirUse(*air_drawn(result["air_in_flexor"], result["air_in_extensor"], first, second))
+    states = np.column_stack([result["valve_opening"], result["valve_opening_extensor"]])
+    command = result["command"]
+    # a 5/3 valve has one command; the second column is read only for a 3/3 pair
+    second = result["command_extensor"] if result.two_valves else np.zeros_like(command)
+    commands = np.column_stack([command, second])
+    # each command is held from its instant on, over the interval that follows
+    openings = interval_openings(states[:-1], states[1:], commands[:-1],
+                                 result.params[VALVE_TIME_CONSTANT] > 0.0)
+    air_in = np.column_stack([result["air_in_flexor"], result["air_in_extensor"]])
+    return AirUse(*air_drawn(air_in, openings, result.two_valves))

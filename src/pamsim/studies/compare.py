@@ -56,8 +56,15 @@ from pydantic import ValidationError
 
 from pamsim.config_io import read_toml
 from pamsim.io import name_problem
-from pamsim.metrics import air_drawn, command_rms_rate, saturation_share, step_response
+from pamsim.metrics import (
+    air_drawn,
+    command_rms_rate,
+    interval_openings,
+    saturation_share,
+    step_response,
+)
 from pamsim.params import Params, quantity
+from pamsim.plants import knee
 from pamsim.scenarios import (
     ConfigError,
     Scenario,
@@ -305,7 +312,7 @@ def run_compare(runs: list[Run], progress: bool = True) -> list[dict]:
                 rows[i] = _failed_row(runs[i], _group_failure(error, runs, indices, j))
         else:
             for j, i in enumerate(indices):
-                rows[i] = _row(runs[i], batch, j,
+                rows[i] = metrics_row(runs[i], batch, j,
                                trace=(runs[i].reference, runs[i].case) in traced)
         bar.update(len(indices))
     bar.close()
@@ -351,8 +358,12 @@ def _run_message(batch, j: int) -> str:
     return re.sub(r"^run \d+: ", "", message)
 
 
-def _row(run: Run, batch, j: int, trace: bool = False) -> dict:
-    """The row of ``run``, the ``j``-th of ``batch``; with ``trace``, its angle trace too."""
+def metrics_row(run: Run, batch, j: int, trace: bool = False) -> dict:
+    """The row of ``run``, the ``j``-th of ``batch`` (run with trajectories): the columns of
+    :data:`COLUMNS` (tracking, step response, saturation, air drawn by
+    :func:`pamsim.metrics.air_drawn`, command rate, the oscillation verdict of
+    :func:`pamsim.checks.diagnostics.oscillation`); with ``trace``, its angle trace too.
+    ``pamsim sweep`` reads its rows from here too."""
     from pamsim.checks.diagnostics import oscillation
 
     if batch.failed[j]:
@@ -366,12 +377,10 @@ def _row(run: Run, batch, j: int, trace: bool = False) -> dict:
     overshoot, settling = step_response(time, reference, states[:, 0])
     two = run.scenario.plant.valve.layout == "3/3-pair"
     used = commands if two else commands[:, :1]
-    if run.scenario.plant.valve.bandwidth_hz is not None:
-        openings = 0.5 * (states[:-1, 6:8] + states[1:, 6:8])
-    else:
-        openings = commands[:-1]
-    second = openings[:, 1] if two else -openings[:, 0]
-    flexor, extensor = air_drawn(states[:, 4], states[:, 5], openings[:, 0], second)
+    valve = states[:, knee.VALVE:knee.VALVE_2 + 1]
+    openings = interval_openings(valve[:-1], valve[1:], commands[:-1],
+                                 run.scenario.plant.valve.bandwidth_hz is not None)
+    flexor, extensor = air_drawn(states[:, knee.AIR_FLEXOR:knee.AIR_EXTENSOR + 1], openings, two)
     rmse_deg, mae_deg, nrmse_pct = (float(v) for v in batch.metrics[j])
     return {**row, "rmse_deg": rmse_deg, "mae_deg": mae_deg, "nrmse_pct": nrmse_pct,
             "overshoot_deg": overshoot, "settling_s": settling,
@@ -574,5 +583,6 @@ def check_out(out: str | Path) -> Path:
 
 __all__ = ["COLUMNS", "CompareError", "CompareSpec", "MAX_TRACE_PANELS", "Run", "check_out",
            "compare_csv", "compare_warnings", "counts_text", "load_compare", "load_compare_spec",
+           "metrics_row",
            "plot_compare", "plot_traces", "run_compare", "run_label", "traced_pairs",
            "winner_name", "winners", "write_compare"]

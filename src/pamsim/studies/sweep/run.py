@@ -78,21 +78,17 @@ def failed_row(run: int, message: str) -> tuple:
 def run_row(run: int, scenario: Scenario, batch, j: int) -> tuple:
     """The row of run ``run``, the ``j``-th of ``batch`` (run with trajectories).
 
-    The metrics are the batch's; ``air_use_NL`` and ``valve_saturation_pct`` are
-    computed by the code of ``pamsim compare`` (:mod:`pamsim.studies.compare`), and
-    ``oscillating`` is the verdict of :func:`pamsim.checks.diagnostics.oscillation`, the one
-    ``pamsim run`` reports: None (an empty cell) when the run is too short to judge.
+    The metrics are the batch's; ``air_use_NL``, ``valve_saturation_pct`` and
+    ``oscillating`` come from the row ``pamsim compare`` writes for it
+    (:func:`pamsim.studies.compare.metrics_row`): ``oscillating`` is the verdict of
+    :func:`pamsim.checks.diagnostics.oscillation`, the one ``pamsim run`` reports, None
+    (an empty cell) when the run is too short to judge.
     """
-    from pamsim.checks.diagnostics import oscillation
-    from pamsim.studies.compare import Run, _row
+    from pamsim.studies.compare import Run, metrics_row
 
-    compared = _row(Run("", "", "", scenario), batch, j)
-    time = batch.time
-    verdict = oscillation(time, scenario.reference.sample(time), batch.trajectories[j][:, 0],
-                          batch.commands[j][:, 0])
+    compared = metrics_row(Run("", "", "", scenario), batch, j)
     return (run, *(float(v) for v in batch.metrics[j]), float(compared["air_use_NL"]),
-            float(compared["valve_saturation_pct"]),
-            verdict.oscillating if verdict.judged else None, False, "")
+            float(compared["valve_saturation_pct"]), compared["oscillating"], False, "")
 
 
 def run_chunk(chunk: Chunk) -> list[tuple]:
