@@ -540,7 +540,10 @@ def test_an_interrupt_at_any_line_of_a_write_leaves_no_temporary_file(tmp_path, 
 
 
 CHILD = """\
-import os, sys
+import os, signal, sys
+# a process started in the background of a shell without job control ignores SIGINT;
+# this one must not, whoever started the test
+signal.signal(signal.SIGINT, signal.default_int_handler)
 from pamsim.io import atomic_write_text
 i = 0
 try:
@@ -566,7 +569,12 @@ def test_a_real_sigint_during_writes_leaves_no_temporary_file(tmp_path):
         with contextlib.suppress(subprocess.TimeoutExpired):
             child.wait(timeout=0.01 + 0.004 * trial)  # let it write for a while
         child.send_signal(signal.SIGINT)
-        written, _ = child.communicate()
+        try:
+            written, _ = child.communicate(timeout=120)
+        except subprocess.TimeoutExpired:
+            child.kill()
+            child.communicate()
+            pytest.fail(f"trial {trial}: the writer did not stop on SIGINT")
         assert child.returncode == 0 and int(written) >= 0
         assert not partial_files(out), trial
 
