@@ -255,3 +255,28 @@ def test_user_facing_text_cites_the_paper_and_literature_not_internal_documents(
     for word in ("SPEC", "DESIGN", "issue"):
         assert word not in text, word
     assert "; user\n" not in text  # a source says where a value comes from
+
+
+def test_the_timeseries_csv_is_what_pandas_writes_with_missing_values_left_empty(tmp_path):
+    """``SimulationResult.to_csv`` formats with numpy; the file is the one
+    ``to_pandas().to_csv`` writes (nine significant digits, empty cells for NaN)."""
+    import pandas as pd
+
+    from pamsim.controllers.pid import PIDParams
+    from pamsim.run.simulation import simulate
+
+    result = simulate(KneeParams(), PIDParams(), SineReference(), duration=0.3)
+    for hole in (False, True):
+        if hole:
+            result.states[2, 2:4] = np.nan  # two missing cells side by side
+            result.states[0, 0] = np.nan  # and one in the first column
+            result.__dict__.pop("outputs", None)
+        ours = tmp_path / f"ours{hole}.csv"
+        result.to_csv(ours)
+        theirs = result.to_pandas().to_csv(index=False, float_format="%.9g", lineterminator="\n")
+        assert ours.read_text(encoding="utf-8") == theirs
+        back = pd.read_csv(ours)
+        assert back.shape == (result.time.size, len(result.names))
+        missing = np.isnan(np.column_stack([result[n] for n in result.names]))
+        assert missing.any() == hole
+        np.testing.assert_array_equal(back.isna().to_numpy(), missing)

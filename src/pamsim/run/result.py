@@ -2,6 +2,8 @@
 from __future__ import annotations
 
 import importlib
+import io
+import re
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
@@ -152,15 +154,32 @@ class SimulationResult:
         return pd.DataFrame({column_name(n, units[n]): self[n] for n in self.names})
 
     def to_csv(self, path) -> Path:
-        """Write the signals to CSV (SI, unit in each column name), atomically."""
-        frame = self.to_pandas()
-        return atomic_write(path, lambda tmp: frame.to_csv(tmp, index=False, float_format="%.9g"))
+        """Write the signals to CSV (SI, unit in each column name, nine significant digits,
+        an empty cell for a missing value, as :meth:`to_pandas` then ``to_csv`` writes
+        them), atomically."""
+        units = signal_units(self.spec)
+        header = ",".join(column_name(n, units[n]) for n in self.names)
+        data = np.column_stack([self[n] for n in self.names])
+
+        def write(tmp: Path) -> None:
+            buffer = io.StringIO()
+            np.savetxt(buffer, data, fmt="%.9g", delimiter=",", header=header, comments="")
+            text = buffer.getvalue()
+            if np.isnan(data).any():
+                text = _NAN_CELL.sub(r"\1", text)
+            tmp.write_text(text, encoding="utf-8")
+
+        return atomic_write(path, write)
 
     def plot(self, title: str | None = None):
         """Figure: angle and reference [deg], pressures [bar], valve command."""
         from pamsim.plots import plot_result
 
         return plot_result(self, title=title)
+
+
+#: A missing value as numpy writes it, to be left empty.
+_NAN_CELL = re.compile(r"(^|,)nan(?=,|$)", re.MULTILINE)
 
 
 def column_name(name: str, unit: str) -> str:

@@ -18,7 +18,6 @@ import numpy as np
 
 from pamsim.controllers import CONTROLLERS, fit_problem
 from pamsim.controllers.pid import PIDParams
-from pamsim.engine import oracle
 from pamsim.engine.codegen import module_path
 from pamsim.engine.dispatch import kernel
 from pamsim.engine.tableau import TABLEAUS, ButcherTableau
@@ -400,6 +399,8 @@ def run_prepared(run: PreparedRun, method: str | ButcherTableau = "rk4", *,
                  "steps": int(steps), "rhs_evaluations": int(steps) * tableau.stages}
     elif engine == "reference":
         module = kernel(run.plant, run.rhs, run.controller, TABLEAUS["rk4"])
+        from pamsim.engine import oracle  # scipy.integrate: only for the oracle
+
         states, commands, code, t_fail, x_fail, nfev = oracle.run_oracle(
             module, plant, run.x0, run.p, run.model, run.times, run.reference, gains,
             controller_state, run.schedule_slots, run.schedule_values, run.noise, run.quantum,
