@@ -15,8 +15,8 @@ PAGE = Path(__file__).resolve().parents[1] / "docs" / "extending.md"
 
 def page_files() -> dict[str, str]:
     """The page's code blocks, by the file name on their first line."""
-    blocks = re.findall(r"```python\n# file: (\S+)\n(.*?)```", PAGE.read_text(encoding="utf-8"),
-                        re.DOTALL)
+    blocks = re.findall(r"```(?:python|toml)\n# file: (\S+)\n(.*?)```",
+                        PAGE.read_text(encoding="utf-8"), re.DOTALL)
     return {name: code for name, code in blocks}
 
 
@@ -25,7 +25,8 @@ def lift(tmp_path_factory):
     """The page's modules written into a folder on sys.path, and its script run there."""
     folder = tmp_path_factory.mktemp("extension")
     files = page_files()
-    assert set(files) == {"toy_plant.py", "toy_controller.py", "run_lift.py"}
+    assert set(files) == {"toy_plant.py", "toy_controller.py", "run_lift.py", "knee_p.py",
+                          "knee_p.toml"}
     for name, code in files.items():
         (folder / name).write_text(code, encoding="utf-8")
     sys.path.insert(0, str(folder))
@@ -35,7 +36,7 @@ def lift(tmp_path_factory):
         yield folder, namespace
     finally:
         sys.path.remove(str(folder))
-        for name in ("toy_plant", "toy_controller"):
+        for name in ("toy_plant", "toy_controller", "knee_p"):
             sys.modules.pop(name, None)
 
 
@@ -132,3 +133,135 @@ def test_a_users_controller_declares_what_it_fits(lift):
     plant = importlib.import_module("toy_plant")
     assert fit_problem(controller, plant.SPEC) is None
     assert "written for the lift plant" in fit_problem(controller, knee.SPEC)
+
+
+# --- a controller of your own named in a scenario file (the page's knee_p files) ---
+
+
+def test_a_scenario_names_a_controller_of_your_own_by_its_import_path(lift, capsys):
+    """The page's TOML runs as ``pamsim run`` runs it, the same as simulate with the class;
+    the file pamsim writes back names the controller as the user did, and reloads."""
+    from pamsim import KneeParams, SineReference, simulate
+    from pamsim.cli import main
+    from pamsim.scenarios import dump_scenario, load_scenario, parse_scenario
+
+    folder, _ = lift
+    knee_p = importlib.import_module("knee_p")
+    scenario = load_scenario(folder / "knee_p.toml")
+    assert type(scenario.controller) is knee_p.KneePParams
+    assert scenario.controller.kp_per_rad == 4.0
+    direct = simulate(KneeParams(), knee_p.KneePParams(kp_per_rad=4.0), SineReference(),
+                      duration=2.0)
+    assert scenario.run().metrics() == direct.metrics()  # one kernel, one answer
+    text = dump_scenario(scenario)
+    assert 'kind = "knee_p:KneePParams"' in text
+    assert parse_scenario(text).controller == scenario.controller
+    assert scenario.with_values({"controller.kp_per_rad": 2.0}).controller.kp_per_rad == 2.0
+    assert main(["run", str(folder / "knee_p.toml"), "--out", str(folder / "run")]) == 0
+    written = (folder / "run" / "metrics.json").read_text(encoding="utf-8")
+    assert f"{direct.metrics().nrmse_pct:.6g}"[:5] in written
+
+
+@pytest.mark.parametrize("kind, table, expected", [
+    ("no_such_module:Params", "", "no module named 'no_such_module'.*PYTHONPATH"),
+    ("knee_p:NoSuchClass", "", "module 'knee_p' has no 'NoSuchClass'"),
+    ("knee_p:KIND", "", "not a parameter set"),
+    ("knee_p:KneePParams", "kp_per_rad = 500.0", r"kp_per_rad = 500.0: out of range; allowed "
+                                                 r"\[0.0, 100.0\] 1/rad"),
+    ("knee_p:KneePParams", "gain = 1.0", "gain: unknown key"),
+    ("toy_controller:LiftPDParams", "", "'lift-pd' is written for the lift plant.*'knee'"),
+    ("knee_p:KneePParams; import os", "", "is not an import path"),
+    ("knee-q", "", "unknown controller kind 'knee-q'.*import path"),
+    ("antigravity:Params", "", "standard library"),  # opens a web browser when imported
+    ("this:Params", "", "standard library"),
+    ("pamsim.cli.__main__:Params", "", "__main__ or private module"),
+])
+def test_a_controller_of_your_own_that_cannot_run_is_refused_by_check(lift, kind, table,
+                                                                       expected, capsys):
+    from pamsim.cli import main
+
+    folder, _ = lift
+    path = folder / "refused.toml"
+    path.write_text(f'[controller]\nkind = "{kind}"\n{table}\n', encoding="utf-8")
+    assert main(["check", str(path)]) != 0
+    err = capsys.readouterr().err
+    assert "refused.toml" in err and re.search(expected, err), err
+    assert "Traceback" not in err
+    assert not {"antigravity", "this", "pamsim.cli.__main__"} & set(sys.modules)  # not imported
+
+
+def test_an_installed_package_registers_a_controller_kind(lift, monkeypatch):
+    """A distribution on the path whose entry points name the controller in the group
+    ``pamsim.controllers``: its name is a kind, and files pamsim writes use that name."""
+    import importlib.metadata
+
+    from pamsim.controllers import external
+    from pamsim.scenarios import dump_scenario, parse_scenario
+
+    folder, _ = lift
+    info = folder / "kneep_pkg-1.0.dist-info"
+    info.mkdir(exist_ok=True)
+    (info / "METADATA").write_text("Metadata-Version: 2.1\nName: kneep-pkg\nVersion: 1.0\n",
+                                   encoding="utf-8")
+    (info / "entry_points.txt").write_text(
+        "[pamsim.controllers]\nknee-p = knee_p:KneePParams\n", encoding="utf-8")
+    importlib.invalidate_caches()
+    try:
+        assert "knee-p" in external.registered()
+        scenario = parse_scenario('[controller]\nkind = "knee-p"\nkp_per_rad = 3.0\n')
+        assert type(scenario.controller).__name__ == "KneePParams"
+        assert 'kind = "knee-p"' in dump_scenario(scenario)
+    finally:
+        for child in info.iterdir():
+            child.unlink()
+        info.rmdir()
+        importlib.invalidate_caches()
+    assert "knee-p" not in external.registered()
+
+
+def test_sweep_and_compare_take_a_controller_of_your_own(lift, capsys):
+    from pamsim.cli import main
+
+    folder, _ = lift
+    (folder / "vs.toml").write_text(
+        'name = "vs"\n[controllers]\npid = { kind = "pid" }\n'
+        'mine = { kind = "knee_p:KneePParams", kp_per_rad = 3.0 }\n'
+        '[references]\nsine = { kind = "sine" }\n'
+        '[cases.none]\nsimulation = { duration_s = 1.0 }\n', encoding="utf-8")
+    assert main(["compare", str(folder / "vs.toml"), "--out", str(folder / "vs")]) == 0
+    rows = (folder / "vs" / "compare.csv").read_text(encoding="utf-8").splitlines()
+    assert [r.split(",")[0] for r in rows[1:]] == ["pid", "mine"]
+    (folder / "grid.toml").write_text(
+        'kind = "grid"\nscenario = "knee_p.toml"\n[[parameters]]\n'
+        'name = "controller.kp_per_rad"\nvalues = [2.0, 3.0]\n', encoding="utf-8")
+    assert main(["sweep", str(folder / "grid.toml"), "--out", str(folder / "grid")]) == 0
+    results = (folder / "grid" / "results.csv").read_text(encoding="utf-8").splitlines()
+    assert len(results) == 3 and results[0].startswith("run,controller.kp_per_rad")
+
+
+def test_the_page_offers_a_scenarios_own_controller_with_its_fields(lift):
+    """A scenario with the page's knee_p controller opens in the page: its kind is offered
+    beside pamsim's, its gain is a row, and the run is the scenario's."""
+    pytest.importorskip("bokeh")
+    from bokeh.document import Document
+
+    from pamsim.app.page import build_document
+    from pamsim.scenarios import load_scenario
+
+    folder, _ = lift
+    scenario = load_scenario(folder / "knee_p.toml")
+    doc = Document()
+    page = build_document(doc, scenario)
+    kind = doc.get_model_by_name("controller_kind")
+    assert kind.value == "knee_p:KneePParams"
+    assert [value for value, _ in kind.options][-1] == "knee_p:KneePParams"
+    gain = doc.get_model_by_name("input:controller.kp_per_rad")
+    assert gain.value == 4.0
+    page._evaluate()
+    assert page.session.current.metrics == scenario.run().metrics()
+    gain.value = 2.0
+    page._evaluate()
+    assert page.session.current.scenario.controller.kp_per_rad == 2.0
+    kind.value = "pid"  # and back: what was set for it is kept
+    kind.value = "knee_p:KneePParams"
+    assert doc.get_model_by_name("input:controller.kp_per_rad").value == 2.0

@@ -181,7 +181,8 @@ def numeric_fields(model: type[BaseModel], hidden=CONTROLLER_HIDDEN, prefix: str
 
 
 def _controller_label(kind: str, params: type[BaseModel]) -> str:
-    summary = (params.__doc__ or "").strip().splitlines()[0].rstrip(".").replace("``", "")
+    lines = (params.__doc__ or "").strip().splitlines()  # a class of yours may have none
+    summary = lines[0].rstrip(".").replace("``", "") if lines else ""
     return f"{kind}: {summary}" if summary else kind
 
 
@@ -322,9 +323,22 @@ def simulation_controls(data: dict) -> list[NumberControl]:
             for section, name in SIMULATION_FIELDS]
 
 
+def controller_choice(kind: str) -> ControllerChoice:
+    """The page's entry for controller ``kind``: one of :data:`CONTROLLERS`, or a controller
+    of your own named by its import path or a registered name
+    (:mod:`pamsim.controllers.external`), with a control for each of its numeric fields."""
+    if kind in CONTROLLERS:
+        return CONTROLLERS[kind]
+    from pamsim.controllers.external import params_class
+
+    params = params_class(kind)
+    return ControllerChoice(_controller_label(kind, params), params, "controller",
+                            numeric_fields(params))
+
+
 def controller_controls(kind: str, data: dict) -> list[NumberControl]:
-    """Controls of controller ``kind`` (a key of :data:`CONTROLLERS`)."""
-    choice = CONTROLLERS[kind]
+    """Controls of controller ``kind`` (:func:`controller_choice`)."""
+    choice = controller_choice(kind)
     controls = []
     for dotted in choice.fields:
         model, name = field_owner(choice.params, dotted)

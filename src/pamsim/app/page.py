@@ -70,7 +70,6 @@ from bokeh.models import (
 from bokeh.plotting import figure
 
 from pamsim.app.controls import (
-    CONTROLLERS,
     DISTURBANCE_SECTIONS,
     LAW_FIELDS,
     LAYOUT_PATH,
@@ -79,6 +78,7 @@ from pamsim.app.controls import (
     TORQUE_FIELDS,
     NumberControl,
     choices,
+    controller_choice,
     controller_controls,
     disturbance_controls,
     law_controls,
@@ -295,7 +295,8 @@ class Page:
                                      name="reference_kind")
         self.reference_kind.on_change("value", self._reference_kind_chosen)
         self.controller_kind = Select(title="controller", value=self.session.controller,
-                                      options=[(k, c.label) for k, c in CONTROLLERS.items()],
+                                      options=[(k, controller_choice(k).label)
+                                               for k in self.session.controller_kinds],
                                       width=CONTROLS_WIDTH - 20, name="controller_kind")
         self.controller_kind.on_change("value", self._controller_chosen)
         self._headings = {name: _heading(name) for name in (

@@ -192,6 +192,9 @@ class Session:
         self.start = scenario
         self.data = scenario.model_dump()
         self._controllers = {self.controller: copy.deepcopy(self.data["controller"])}
+        #: The kinds the page offers: pamsim's, and the scenario's own if it is not one.
+        self.controller_kinds = tuple(CONTROLLERS) + (
+            (self.controller,) if self.controller not in CONTROLLERS else ())
         kind = scenario.reference.kind
         self.reference_kinds = tuple(k for k in REFERENCE_KINDS if k != "table" or kind == "table")
         self._references = {kind: copy.deepcopy(self.data["reference"])}
@@ -262,9 +265,10 @@ class Session:
 
         A kind starts from its own defaults; what was set for each kind in this tab is kept.
         """
-        if not isinstance(kind, str) or kind not in CONTROLLERS:
-            raise ValueError(f"controller must be one of {', '.join(CONTROLLERS)}; got {kind!r}")
-        if kind not in self._controllers:
+        if not isinstance(kind, str) or kind not in self.controller_kinds:
+            raise ValueError(f"controller must be one of {', '.join(self.controller_kinds)}; "
+                             f"got {kind!r}")
+        if kind not in self._controllers:  # pamsim's: a scenario's own is there from the start
             self._controllers[kind] = CONTROLLERS[kind].params().model_dump()
         self.data["controller"] = copy.deepcopy(self._controllers[kind])
 

@@ -89,10 +89,15 @@ def preflight(scenario, source: str = "<scenario>") -> StartState:
     except ValueError as error:
         problems.append(f"model: {error}")
     try:  # what the controller refuses when it is packed (e.g. stiffness on a 5/3 valve)
-        from pamsim.controllers import CONTROLLERS
-        from pamsim.plants.knee import pack
+        from pamsim.controllers import fit_problem
+        from pamsim.plants.knee import SPEC, pack
+        from pamsim.run.simulation import controller_module_of
 
-        CONTROLLERS[controller.kind].pack(controller, pack(scenario.plant))
+        module = controller_module_of(controller)
+        problem = fit_problem(module, SPEC)
+        if problem is not None:
+            raise ValueError(problem)
+        module.pack(controller, pack(scenario.plant))
     except ValueError as error:
         problems.append(f"controller: {error}")
     if problems:

@@ -243,6 +243,10 @@ def controller_module_of(controller):
                      "in the class attribute CONTROLLER_MODULE")
 
 
+#: pamsim's own controllers, each written for the knee (checked once, not per run).
+_FITTING_KNEE = frozenset(m.__name__ for m in CONTROLLERS.values())
+
+
 def no_disturbances(m: int, n_measurements: int = knee.N_MEASUREMENTS):
     """The loop's disturbance arrays for an undisturbed run of ``m`` intervals."""
     return (np.zeros(0, dtype=np.int64), np.zeros((m + 1, 0)),
@@ -296,6 +300,10 @@ def prepare_closed_loop(plant: KneeParams, controller, reference, *, duration: f
                                     mean_gauge_pressure=mean_gauge_pressure,
                                     disturbances=disturbances, pressure_margin=pressure_margin)
     module = controller_module_of(controller)
+    if module.__name__ not in _FITTING_KNEE:
+        problem = fit_problem(module, knee.SPEC)
+        if problem is not None:
+            raise ValueError(problem)
     control_period = controller.sample_period
     n_control = whole_ratio(duration, control_period, "duration / control period")
     steps_per_control = whole_ratio(control_period, time_step, "control period / time_step")

@@ -24,9 +24,16 @@ import json
 import math
 import typing
 from pathlib import Path
+from typing import Annotated
 
 import numpy as np
-from pydantic import BaseModel, ValidationError, model_validator
+from pydantic import (
+    BaseModel,
+    PlainSerializer,
+    ValidationError,
+    WrapValidator,
+    model_validator,
+)
 
 from pamsim.config_io import (
     MAX_DESCRIPTION_LENGTH,
@@ -41,7 +48,7 @@ from pamsim.config_io import (
     shown,
 )
 from pamsim.config_io import describe_error as _describe_error
-from pamsim.controllers import ControllerParams
+from pamsim.controllers import SCENARIO_CONTROLLERS, ControllerParams, external
 from pamsim.controllers.pid import PIDParams
 from pamsim.disturbances import Disturbances, ModelMismatch
 from pamsim.params import BAR, KneeParams, Params, SimulationParams, StartParams, quantity
@@ -55,6 +62,36 @@ from pamsim.references import (
 from pamsim.run.simulation import simulate
 
 SCHEMA_VERSION = 1
+
+
+def _any_controller(value, handler):
+    """A ``[controller]`` of pamsim's kinds, or of a controller of your own named by its
+    import path or a registered name (:mod:`pamsim.controllers.external`)."""
+    if isinstance(value, dict) and isinstance(value.get("kind"), str) and (
+            value["kind"] not in SCENARIO_CONTROLLERS):
+        cls = external.params_class(value["kind"])
+        try:
+            return cls.model_validate({k: v for k, v in value.items() if k != "kind"})
+        except ValidationError as error:
+            raise ValueError("; ".join(_describe_error(e, cls)
+                                       for e in error.errors())) from None
+    if isinstance(value, BaseModel) and external.is_external(value) and isinstance(
+            getattr(type(value), "CONTROLLER_MODULE", None), str):
+        return value
+    return handler(value)
+
+
+def _controller_table(value, info):
+    """A controller as a table: its fields, and the kind a file names it by."""
+    table = value.model_dump(mode=info.mode)
+    table["kind"] = external.kind_text(value)
+    return table
+
+
+#: A scenario's controller: one of :data:`pamsim.controllers.ControllerParams`, or a
+#: parameter set of your own (:mod:`pamsim.controllers.external`).
+AnyController = Annotated[ControllerParams, WrapValidator(_any_controller),
+                          PlainSerializer(_controller_table)]
 
 
 class Scenario(Params):
@@ -76,7 +113,7 @@ class Scenario(Params):
     description: str = quantity("", "-", "What the scenario is for", "user",
                                 max_length=MAX_DESCRIPTION_LENGTH)
     plant: KneeParams = KneeParams()
-    controller: ControllerParams = PIDParams()
+    controller: AnyController = PIDParams()
     reference: Reference = SineReference()
     simulation: SimulationParams = SimulationParams()
     start: StartParams = StartParams()
@@ -213,6 +250,8 @@ def _set_dotted(data: dict, current, model, parts: list[str], value, key: str) -
     inner = node if isinstance(node, BaseModel) else None
     if isinstance(node, BaseModel):
         node = node.model_dump()
+        if "kind" in node and hasattr(type(inner), "CONTROLLER_MODULE"):
+            node["kind"] = external.kind_text(inner)  # a controller of your own: its path
     node = dict(node) if isinstance(node, dict) else {}
     sub = None
     if len(candidates) == 1:
@@ -338,7 +377,7 @@ def _resolved_sections(scenario: Scenario):
         ("plant.joint", plant.joint, {"inertia_kgm2": plant.joint.inertia}),
         ("plant.pneumatics", plant.pneumatics, {}),
         ("plant.valve", plant.valve, {}),
-        ("controller", scenario.controller, {}),
+        ("controller", scenario.controller, {"kind": external.kind_text(scenario.controller)}),
         *[(f"controller.{name}", getattr(scenario.controller, name), {})
           for name in type(scenario.controller).model_fields
           if isinstance(getattr(scenario.controller, name), BaseModel)],
@@ -414,8 +453,9 @@ def dump_scenario(scenario: Scenario, sources: dict[str, str] | None = None) -> 
              f"name = {toml_value(scenario.name)}",
              f"description = {toml_value(scenario.description)}"]
     derived = derived_values(scenario)
-    for section, model, _ in _resolved_sections(scenario):
-        lines += toml_section(section, model, derived=_split(derived, section),
+    for section, model, resolved in _resolved_sections(scenario):
+        kind = {"kind": resolved["kind"]} if "kind" in resolved else None  # a path, as written
+        lines += toml_section(section, model, kind, derived=_split(derived, section),
                               sources=_split(sources, section))
     for name in ("scale", "values"):
         table = getattr(scenario.model, name)

@@ -138,10 +138,11 @@ def robustness_warnings(result) -> list[str]:
 
 
 def tunable(controller) -> tuple[str, ...]:
-    """The gains ``pamsim tune`` searches for this controller (its module's ``TUNABLE``)."""
-    from pamsim.controllers import CONTROLLERS
+    """The gains ``pamsim tune`` searches for this controller (its module's ``TUNABLE``;
+    none for a controller of your own that declares none)."""
+    from pamsim.run.simulation import controller_module_of
 
-    return tuple(CONTROLLERS[controller.kind].TUNABLE)
+    return tuple(getattr(controller_module_of(controller), "TUNABLE", ()))
 
 
 def gain_of(controller, name: str) -> float:
