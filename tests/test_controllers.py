@@ -211,3 +211,44 @@ def test_a_model_based_controller_refuses_a_model_it_cannot_invert(kind, tmp_pat
                     '[controller]\nkind = "pid"\n[simulation]\nduration_s = 0.1\n',
                     encoding="utf-8")
     assert main(["check", str(path)]) == 0
+
+
+@pytest.mark.parametrize("extensor_length_m, payload_kg, radius_mm", [
+    (None, 0.0, 40.0), (0.28, 1.5, 31.0)])
+def test_the_inversion_is_the_plants_forward_model_run_backwards(extensor_length_m, payload_kg,
+                                                                 radius_mm):
+    """The model-based controllers' inversion calls the plant's own geometry, laws and
+    equation of motion: the pressures it asks for, put through the plant's forward static
+    forces, friction and joint law at the reference, give back the reference's acceleration
+    (also with muscles of two rest lengths, a payload and another pulley)."""
+    from pamsim.controllers.inverse import desired_pressures, required_torque
+    from pamsim.laws.joint import loaded_joint_acceleration
+    from pamsim.params import JointParams, KneeParams, MuscleParams
+    from pamsim.plants import knee
+
+    extensor = None if extensor_length_m is None else MuscleParams(
+        rest_length_m=extensor_length_m)
+    plant = KneeParams(extensor=extensor, joint=JointParams(
+        payload_kg=payload_kg, pulley_radius_mm=radius_mm))
+    p = knee.pack(plant)
+    total = 2.0 * 2.5e5
+    rng = np.random.default_rng(7)
+    checked = 0
+    for _ in range(50):
+        reference = np.array([rng.uniform(-0.6, 0.6), rng.uniform(-2.0, 2.0),
+                              rng.uniform(-20.0, 20.0)])
+        torque = required_torque(reference, p, payload_kg)
+        p1, p2 = desired_pressures(reference, p, torque, total)
+        if min(p1, p2) <= 0.0:  # clipped at a limit: the balance cannot hold
+            continue
+        eps1, eps2, rate1, rate2 = knee.joint_kinematics(reference[0], reference[1], p)
+        x = np.array([reference[0], reference[1], p[knee.P_ATM] + p1, p[knee.P_ATM] + p2,
+                      0.0, 0.0, 0.0, 0.0])
+        f1, f2 = knee.forces(x, p, eps1, eps2, rate1, rate2)
+        acceleration = loaded_joint_acceleration(
+            reference[0], f1, f2, p[knee.PULLEY_RADIUS], p[knee.SHANK_MASS],
+            p[knee.SHANK_LENGTH], p[knee.INERTIA], p[knee.GRAVITY], payload_kg,
+            p[knee.EXTERNAL_TORQUE])
+        assert acceleration == pytest.approx(reference[2], rel=1e-9, abs=1e-9)
+        checked += 1
+    assert checked >= 40

@@ -17,37 +17,28 @@ the reference ``[r, r', r'']`` and the controller's model of the plant:
    opening) and, through the dead band, the command (:func:`write_commands`).
 
 This is the feedforward of the pneumatic-muscle literature (e.g. Tondu & Lopez
-2000, Sec. "control"; Caldwell et al. 1995), written for pamsim's plant.
+2000, Sec. "control"; Caldwell et al. 1995), written for pamsim's plant. The geometry, the
+equation of motion, the static law, the friction, the volumes and the flow law are the
+plant's own functions (:mod:`pamsim.plants.knee`, :mod:`pamsim.plants.muscle`), called on
+the controller's model, so that the model cannot drift from the plant it describes.
 """
 import math
 
 import numpy as np
 from numba import njit
 
-from pamsim.laws.geometry import volume_from_coefficients, volume_rate_from_coefficients
-from pamsim.laws.muscle import friction_force
 from pamsim.plants.knee import (
     CORRECTION_K,
-    COS2,
-    COULOMB,
     DEAD_BAND,
-    EPS0,
     EXTENSOR,
-    EXTERNAL_TORQUE,
     FLEXOR,
     GAS_CONSTANT,
-    GRAVITY,
-    INERTIA,
     P_ATM,
     P_EXTENSOR,
     P_FLEXOR,
     POLYTROPIC,
     PULLEY_RADIUS,
-    RATE_WIDTH,
     REST_AREA,
-    REST_LENGTH,
-    SHANK_LENGTH,
-    SHANK_MASS,
     TEMPERATURE,
     THREE_THREE_PAIR,
     TL_A,
@@ -55,11 +46,19 @@ from pamsim.plants.knee import (
     VALVE,
     VALVE_2,
     VALVE_LAYOUT,
-    VISCOUS,
-    VOLUME_SCALE,
+    joint_kinematics,
     muscle_flows,
+    muscle_torque_needed,
 )
-from pamsim.plants.muscle import MUSCLE, STATIC_LAW, TONDU_LOPEZ
+from pamsim.plants.muscle import (
+    MUSCLE,
+    STATIC_LAW,
+    TONDU_LOPEZ,
+    friction,
+    muscle_volume,
+    muscle_volume_rate,
+    tondu_lopez_static_force,
+)
 
 
 def model_problem(kind: str, model) -> str | None:
@@ -95,22 +94,16 @@ def require_invertible(kind: str, model) -> None:
 
 @njit(cache=True, error_model="numpy")
 def required_torque(reference, model, payload):
-    """Torque the muscles must give to follow ``reference`` [N m] (paper Eq. 7 inverted)."""
-    r, acceleration = reference[0], reference[2]
-    length = model[SHANK_LENGTH]
-    inertia = model[INERTIA] + payload * length * length
-    weight = (0.5 * model[SHANK_MASS] + payload) * model[GRAVITY] * length * math.sin(r)
-    return inertia * acceleration + weight - model[EXTERNAL_TORQUE]
+    """Torque the muscles must give to follow ``reference`` [N m] (paper Eq. 7 inverted:
+    :func:`pamsim.plants.knee.muscle_torque_needed`)."""
+    return muscle_torque_needed(reference[0], reference[2], model, payload)
 
 
 @njit(cache=True, error_model="numpy")
-def _gain(model, base, eps):
-    """Static force per gauge pascal of one muscle at contraction ``eps`` [N/Pa]."""
-    shortening = 1.0 - model[base + CORRECTION_K] * eps
-    if shortening <= 0.0:
-        return 0.0
-    shape = model[base + TL_A] * shortening * shortening - model[base + TL_B]
-    return model[base + REST_AREA] * shape if shape > 0.0 else 0.0
+def static_gain(model, base, eps):
+    """Static force per gauge pascal of one muscle at contraction ``eps`` [N/Pa]: the
+    plant's Tondu-Lopez law at 1 Pa (it is linear in pressure)."""
+    return tondu_lopez_static_force(model, base, 1.0, eps)
 
 
 @njit(cache=True, error_model="numpy")
@@ -122,17 +115,10 @@ def desired_pressures(reference, model, torque, pressure_sum):
     held at ``pressure_sum``; each is kept within [0, pressure_sum].
     """
     rp = model[PULLEY_RADIUS]
-    travel = rp * reference[0]
-    eps1 = model[EPS0] + travel / model[FLEXOR + REST_LENGTH]
-    eps2 = model[EPS0] - travel / model[EXTENSOR + REST_LENGTH]
-    rate1 = rp * reference[1] / model[FLEXOR + REST_LENGTH]
-    rate2 = -rp * reference[1] / model[EXTENSOR + REST_LENGTH]
-    friction1 = friction_force(rate1, model[FLEXOR + VISCOUS], model[FLEXOR + COULOMB],
-                               model[FLEXOR + RATE_WIDTH])
-    friction2 = friction_force(rate2, model[EXTENSOR + VISCOUS], model[EXTENSOR + COULOMB],
-                               model[EXTENSOR + RATE_WIDTH])
+    eps1, eps2, rate1, rate2 = joint_kinematics(reference[0], reference[1], model)
+    friction1, friction2 = friction(model, FLEXOR, rate1), friction(model, EXTENSOR, rate2)
     difference = torque / rp + friction1 - friction2  # f1 - f2 of the static laws
-    g1, g2 = _gain(model, FLEXOR, eps1), _gain(model, EXTENSOR, eps2)
+    g1, g2 = static_gain(model, FLEXOR, eps1), static_gain(model, EXTENSOR, eps2)
     if g1 + g2 <= 0.0:
         return 0.5 * pressure_sum, 0.5 * pressure_sum
     p1 = (difference + g2 * pressure_sum) / (g1 + g2)
@@ -144,20 +130,15 @@ def desired_pressures(reference, model, torque, pressure_sum):
 def needed_flows(reference, model, p1_abs, p2_abs, rate_p1, rate_p2):
     """Mass flows [kg/s] into each muscle for the pressure rates ``rate_p*`` [Pa/s] while
     the volumes follow the reference (paper Eq. 6 solved for the flow)."""
-    rp = model[PULLEY_RADIUS]
-    travel = rp * reference[0]
+    eps1, eps2, eps_rate1, eps_rate2 = joint_kinematics(reference[0], reference[1], model)
     rt = model[GAS_CONSTANT] * model[TEMPERATURE]
     n = model[POLYTROPIC]
     flows = np.empty(2)
     for k in range(2):
         base = FLEXOR if k == 0 else EXTENSOR
-        sign = 1.0 if k == 0 else -1.0
-        length = model[base + REST_LENGTH]
-        eps = model[EPS0] + sign * travel / length
-        eps_rate = sign * rp * reference[1] / length
-        geometry = (model[base + VOLUME_SCALE], model[base + COS2], length)
-        volume = volume_from_coefficients(eps, *geometry)
-        volume_rate = volume_rate_from_coefficients(eps, eps_rate, *geometry)
+        eps, eps_rate = (eps1, eps_rate1) if k == 0 else (eps2, eps_rate2)
+        volume = muscle_volume(model, base, eps)
+        volume_rate = muscle_volume_rate(model, base, eps, eps_rate)
         pressure, rate = (p1_abs, rate_p1) if k == 0 else (p2_abs, rate_p2)
         flows[k] = (volume * rate / n + pressure * volume_rate) / rt
     return flows
@@ -247,7 +228,7 @@ def measured_pressure_sum(measurement, model):
 
 
 @njit(cache=True, error_model="numpy")
-def _gain_slope(model, base, eps):
+def static_gain_slope(model, base, eps):
     """d(gain)/d(eps) of one muscle [N/Pa]: ``-2 pi r0^2 a k (1 - k eps)`` while it pulls."""
     k = model[base + CORRECTION_K]
     shortening = 1.0 - k * eps
@@ -260,14 +241,9 @@ def _gain_slope(model, base, eps):
 def force_difference(reference, model, payload):
     """Static-force difference ``f1 - f2`` [N] the reference needs (friction added back)."""
     torque = required_torque(reference, model, payload)
-    rp = model[PULLEY_RADIUS]
-    rate1 = rp * reference[1] / model[FLEXOR + REST_LENGTH]
-    rate2 = -rp * reference[1] / model[EXTENSOR + REST_LENGTH]
-    friction1 = friction_force(rate1, model[FLEXOR + VISCOUS], model[FLEXOR + COULOMB],
-                               model[FLEXOR + RATE_WIDTH])
-    friction2 = friction_force(rate2, model[EXTENSOR + VISCOUS], model[EXTENSOR + COULOMB],
-                               model[EXTENSOR + RATE_WIDTH])
-    return torque / rp + friction1 - friction2
+    _, _, rate1, rate2 = joint_kinematics(reference[0], reference[1], model)
+    friction1, friction2 = friction(model, FLEXOR, rate1), friction(model, EXTENSOR, rate2)
+    return torque / model[PULLEY_RADIUS] + friction1 - friction2
 
 
 @njit(cache=True, error_model="numpy")
@@ -287,8 +263,7 @@ def five_three_command(reference, measurement, model, payload, sample_period, fo
              reference[1] + reference[2] * ts, reference[2])
     wanted = force_difference(reference, model, payload)
     wanted_rate = (force_difference(ahead, model, payload) - wanted) / ts
-    rp = model[PULLEY_RADIUS]
-    travel, travel_rate = rp * reference[0], rp * reference[1]
+    eps1, eps2, eps_rate1, eps_rate2 = joint_kinematics(reference[0], reference[1], model)
     rt = model[GAS_CONSTANT] * model[TEMPERATURE]
     n = model[POLYTROPIC]
     p_atm = model[P_ATM]
@@ -302,18 +277,15 @@ def five_three_command(reference, measurement, model, payload, sample_period, fo
     for k in range(2):
         base = FLEXOR if k == 0 else EXTENSOR
         sign = 1.0 if k == 0 else -1.0
-        length = model[base + REST_LENGTH]
-        eps = model[EPS0] + sign * travel / length
-        eps_rate = sign * travel_rate / length
-        geometry = (model[base + VOLUME_SCALE], model[base + COS2], length)
-        volume = volume_from_coefficients(eps, *geometry)
-        volume_rate = volume_rate_from_coefficients(eps, eps_rate, *geometry)
+        eps, eps_rate = (eps1, eps_rate1) if k == 0 else (eps2, eps_rate2)
+        volume = muscle_volume(model, base, eps)
+        volume_rate = muscle_volume_rate(model, base, eps, eps_rate)
         pressure = measurement[2 + k]
-        gain = _gain(model, base, eps)
+        gain = static_gain(model, base, eps)
         stiffness = n / volume * gain  # d(force)/d(mass flow) / (R T)
         force += sign * gain * (pressure - p_atm)
         drift += sign * (-stiffness * pressure * volume_rate
-                         + _gain_slope(model, base, eps) * eps_rate * (pressure - p_atm))
+                         + static_gain_slope(model, base, eps) * eps_rate * (pressure - p_atm))
         flow_fill = fill1 if k == 0 else vent2   # u = +1: flexor fills, extensor vents
         flow_vent = vent1 if k == 0 else fill2   # u = -1
         per_fill += sign * stiffness * rt * flow_fill

@@ -35,17 +35,16 @@ import numpy as np
 from numba import njit
 
 from pamsim.controllers.inverse import (
-    _gain,
-    _gain_slope,
     force_difference,
     needed_flows,
     openings_for_flows,
     require_invertible,
+    static_gain,
+    static_gain_slope,
     write_commands,
 )
 from pamsim.params import Params, SampleRate, quantity
 from pamsim.plants.knee import (
-    EPS0,
     EXTENSOR,
     FLEXOR,
     GRAVITY,
@@ -58,6 +57,7 @@ from pamsim.plants.knee import (
     SHANK_MASS,
     THREE_THREE_PAIR,
     VALVE_LAYOUT,
+    contractions,
 )
 
 KIND = "stiffness"
@@ -88,12 +88,11 @@ PARAMS = StiffnessParams
 def unclipped_pressures(reference, model, stiffness):
     """Gauge pressures ``(p1, p2)`` [Pa] that solve the torque and stiffness balances."""
     rp = model[PULLEY_RADIUS]
-    travel = rp * reference[0]
     l1, l2 = model[FLEXOR + REST_LENGTH], model[EXTENSOR + REST_LENGTH]
-    eps1, eps2 = model[EPS0] + travel / l1, model[EPS0] - travel / l2
-    g1, g2 = _gain(model, FLEXOR, eps1), _gain(model, EXTENSOR, eps2)
-    c1 = rp * rp * abs(_gain_slope(model, FLEXOR, eps1)) / l1
-    c2 = rp * rp * abs(_gain_slope(model, EXTENSOR, eps2)) / l2
+    eps1, eps2 = contractions(reference[0], model)  # the plant's geometry
+    g1, g2 = static_gain(model, FLEXOR, eps1), static_gain(model, EXTENSOR, eps2)
+    c1 = rp * rp * abs(static_gain_slope(model, FLEXOR, eps1)) / l1
+    c2 = rp * rp * abs(static_gain_slope(model, EXTENSOR, eps2)) / l2
     weight = (0.5 * model[SHANK_MASS] + model[PAYLOAD]) * model[GRAVITY] * model[SHANK_LENGTH]
     muscles = stiffness - weight * math.cos(reference[0])
     difference = force_difference(reference, model, model[PAYLOAD])

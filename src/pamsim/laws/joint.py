@@ -68,3 +68,25 @@ def loaded_joint_acceleration(theta, force_flexor, force_extensor, pulley_radius
     torque = (force_flexor - force_extensor) * pulley_radius + external_torque
     torque -= (0.5 * shank_mass + payload_mass) * gravity * shank_length * math.sin(theta)
     return torque / (inertia + payload_mass * shank_length * shank_length)
+
+
+@njit(cache=True, error_model="numpy")
+def loaded_joint_torque(theta, acceleration, shank_mass, shank_length, inertia, gravity,
+                        payload_mass, external_torque):
+    """The muscles' torque ``(F1 - F2) Rp`` that gives ``acceleration`` [N m]:
+    :func:`loaded_joint_acceleration` solved for the torque (inverse dynamics).
+
+    ``(I + m_p l^2) theta'' + (m/2 + m_p) g l sin(theta) - tau_ext``.
+
+    Parameters
+    ----------
+    theta : float
+        Joint angle [rad].
+    acceleration : float
+        theta'' [rad/s^2].
+    shank_mass, shank_length, inertia, gravity, payload_mass, external_torque
+        As in :func:`loaded_joint_acceleration`.
+    """
+    total_inertia = inertia + payload_mass * shank_length * shank_length
+    weight = (0.5 * shank_mass + payload_mass) * gravity * shank_length * math.sin(theta)
+    return total_inertia * acceleration + weight - external_torque

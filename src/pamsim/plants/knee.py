@@ -45,7 +45,7 @@ from pamsim.laws.geometry import (
     volume_rate_from_coefficients,
 )
 from pamsim.laws.iso6358 import iso6358_mass_flow
-from pamsim.laws.joint import loaded_joint_acceleration
+from pamsim.laws.joint import loaded_joint_acceleration, loaded_joint_torque
 from pamsim.laws.muscle import braid_coefficients, dynamic_force_from_static, friction_force
 from pamsim.laws.valve import dead_band_opening, three_way_openings, valve_areas
 from pamsim.params import JointParams, KneeParams, PneumaticParams, ValveParams
@@ -222,17 +222,34 @@ def contractions(theta, p):
 
 @njit(cache=True, error_model="numpy")
 def kinematics(x, p):
-    """``(eps1, eps2, rate1, rate2)``: both muscles' contractions [-] and their rates [1/s].
+    """``(eps1, eps2, rate1, rate2)``: both muscles' contractions [-] and their rates [1/s]
+    at the state ``x`` (:func:`joint_kinematics` of its angle and rate)."""
+    return joint_kinematics(x[THETA], x[OMEGA], p)
+
+
+@njit(cache=True, error_model="numpy")
+def joint_kinematics(theta, omega, p):
+    """``(eps1, eps2, rate1, rate2)`` at joint angle ``theta`` [rad] and rate ``omega``
+    [rad/s]: the pulley's geometry, which the model-based controllers invert too.
 
     With muscles of one rest length (the usual case) the extensor's values follow
     from the flexor's without a division.
     """
-    eps1, eps2 = contractions(x[THETA], p)
-    travel_rate = p[PULLEY_RADIUS] * x[OMEGA]
+    eps1, eps2 = contractions(theta, p)
+    travel_rate = p[PULLEY_RADIUS] * omega
     l1, l2 = p[FLEXOR + REST_LENGTH], p[EXTENSOR + REST_LENGTH]
     rate1 = travel_rate / l1
     rate2 = -rate1 if l2 == l1 else -travel_rate / l2
     return eps1, eps2, rate1, rate2
+
+
+@njit(cache=True, error_model="numpy")
+def muscle_torque_needed(theta, acceleration, p, payload):
+    """The muscles' torque [N m] that gives the joint ``acceleration`` at ``theta`` with a
+    point mass ``payload`` [kg] at the shank's end: the plant's equation of motion
+    (:func:`pamsim.laws.joint.loaded_joint_torque`) solved for the torque."""
+    return loaded_joint_torque(theta, acceleration, p[SHANK_MASS], p[SHANK_LENGTH],
+                               p[INERTIA], p[GRAVITY], payload, p[EXTERNAL_TORQUE])
 
 
 @njit(cache=True, error_model="numpy")
