@@ -6,7 +6,8 @@ page order (the same commands, pages and folder layout as ``tests/test_readme.py
 that starts empty (``NUMBA_CACHE_DIR`` in a temporary folder); then runs them all again,
 warm. A command's compile time is its cold wall time minus its warm one; their sum is
 what the walk compiles. ``make run`` runs as ``pamsim paper --out results`` (what it
-runs after installing), ``pamsim app`` (a server) and ``make test`` are left out.
+runs after installing), ``pamsim app`` (a server), ``make test`` and the ``pip install``
+lines of the extras (installed already) are left out.
 
 Prints a table (seconds of wall time) and the machine's load average: a shared machine
 is noisy, so read the sum with it. Nothing is asserted: this is a measurement.
@@ -39,7 +40,7 @@ def page_commands() -> list[list[str]]:
         text = " ".join(argv)
         if text.startswith("make run"):
             out.append(["pamsim", "paper", "--out", "results"])
-        elif not (pages.not_run(argv) or pages.is_server(argv)):
+        elif not (pages.not_run(argv) or pages.is_server(argv) or argv[0] == "pip"):
             out.append(argv)
     return out
 

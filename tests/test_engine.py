@@ -263,3 +263,34 @@ def test_warm_compiles_what_it_is_asked_for_and_refuses_unknown_parts():
         warm(controllers=("lqr",), methods=("rk4",), entry_points=("simulate",))
     with pytest.raises(ValueError, match="unknown entry points"):
         warm(entry_points=("run_everything",))
+
+
+@pytest.mark.parametrize("flow_law, static_law", [
+    ("orifice", "tondu-lopez"), ("iso6358", "tondu-lopez"), ("orifice", "reynolds"),
+    ("iso6358", "reynolds")])
+def test_a_runs_outputs_are_compiled_with_its_laws_and_equal_the_generic_outputs(flow_law,
+                                                                               static_law):
+    """A result's forces, flows and volumes come from outputs_into rendered with the laws
+    its step compiles (pamsim.engine.dispatch.outputs_along); they equal those of
+    outputs_into as written (any law, chosen at each call), to a few ulps."""
+    import sys
+    from pathlib import Path
+
+    from pamsim.engine import dispatch
+    from pamsim.params import ValveParams
+    from pamsim.plants import knee
+
+    sys.path.insert(0, str(Path(__file__).parent))
+    from ulps import assert_within_ulps
+
+    plant = KneeParams(muscle=MuscleParams(static_law=static_law),
+                       valve=ValveParams(flow_law=flow_law))
+    result = simulate(plant, PIDParams(), SineReference(), duration=0.5)
+    rhs = knee.RHS_BY_LAW[knee.flow_law_name(result.params)]
+    generic = knee.outputs_along(result.states, result.commands, result.params)
+    assert_within_ulps(result.outputs, generic, 4, err_msg=rhs)
+    assert f"outputs_knee_{rhs}" in dispatch._LOADED
+    rendered = dispatch._LOADED[f"outputs_knee_{rhs}"]
+    bound = knee.OUTPUT_LAWS[rhs]
+    assert rendered.flows is getattr(knee, bound["flows"])
+    assert rendered.muscle_forces is getattr(knee, bound["muscle_forces"])

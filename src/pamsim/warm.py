@@ -60,7 +60,9 @@ def warm(controllers: Iterable[str] = DEFAULT_CONTROLLERS,
                 begun = time.perf_counter()
                 gains = CONTROLLERS[kind].PARAMS()
                 if "simulate" in entry_points:
-                    simulate(plant, gains, SineReference(), duration=0.01, method=method)
+                    result = simulate(plant, gains, SineReference(), duration=0.01,
+                                      method=method)
+                    result.outputs  # forces, flows, volumes: compiled with the run's laws
                 if "simulate_batch" in entry_points:
                     simulate_batch([plant], gains, SineReference(), duration=0.01, method=method)
                 report(f"  {law} flow, {method}, {kind}: {time.perf_counter() - begun:.1f} s")

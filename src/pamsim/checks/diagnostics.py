@@ -55,13 +55,14 @@ def _net_torque(plant, theta: float, p_flexor_gauge: float, p_extensor_gauge: fl
     another; gravity acts on the shank and the payload at its end, and the plant's
     constant external torque is added (paper Eq. 7 at rest).
     """
-    from pamsim.plants.knee import EXTENSOR, FLEXOR, contractions, pack, static_force
+    from pamsim.plants.knee import EXTENSOR, FLEXOR, contractions, pack, static_law_of
 
     j = plant.joint
     p = pack(plant) if p is None else p
     eps1, eps2 = contractions(theta, p)
-    muscles = (static_force(p, FLEXOR, p_flexor_gauge, eps1)
-               - static_force(p, EXTENSOR, p_extensor_gauge, eps2)) * j.pulley_radius
+    law = static_law_of(p)
+    muscles = (law(p, FLEXOR, p_flexor_gauge, eps1)
+               - law(p, EXTENSOR, p_extensor_gauge, eps2)) * j.pulley_radius
     weight = (0.5 * j.shank_mass_kg + j.payload_kg) * j.gravity_m_s2 * j.shank_length_m
     return muscles + j.external_torque_Nm - weight * math.sin(theta)
 

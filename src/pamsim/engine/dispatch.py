@@ -20,7 +20,7 @@ import types
 from pathlib import Path
 
 from pamsim import _jit_cache
-from pamsim.engine.codegen import module_path, render_kernel, render_step
+from pamsim.engine.codegen import module_path, render_kernel, render_outputs, render_step
 from pamsim.engine.tableau import TABLEAUS, ButcherTableau
 
 _LOADED: dict[str, types.ModuleType] = {}
@@ -127,6 +127,31 @@ def kernel(plant: str, rhs: str, controller: str, tableau: ButcherTableau) -> ty
         plant, rhs, controller, _LOADED[stepping].__name__))
     _LOADED[key] = module
     return module
+
+
+def outputs_along(plant, states, commands, p):
+    """A plant's outputs along a trajectory (its ``outputs_along``), compiled with the laws
+    of the run's right-hand side where the plant declares them (``OUTPUT_LAWS``: the
+    knee), so that the outputs of a run compile no law its step does not.
+
+    Parameters
+    ----------
+    plant : module
+        The plant module.
+    states, commands, p
+        As the plant's ``outputs_along`` takes them.
+    """
+    laws = getattr(plant, "OUTPUT_LAWS", None)
+    if laws is None:
+        return plant.outputs_along(states, commands, p)
+    rhs = plant.RHS_BY_LAW[plant.flow_law_name(p)]
+    name = plant.__name__.removeprefix("pamsim.plants.")
+    key = f"outputs_{_part(name)}_{rhs}"
+    if key not in _LOADED:
+        _DESCRIPTIONS[f"pamsim._kernels.{key}"] = f"the {name} plant's outputs ({rhs})"
+        _LOADED[key] = _load(key, external_sources(plant.__name__)
+                             + render_outputs(name, rhs, laws[rhs]))
+    return plant.outputs_along(states, commands, p, rows=_LOADED[key].outputs_rows)
 
 
 def _load(key: str, text: str) -> types.ModuleType:

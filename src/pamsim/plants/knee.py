@@ -446,12 +446,26 @@ def rhs(t: float, x: np.ndarray, u, p: np.ndarray) -> np.ndarray:
     return dx
 
 
+#: The laws :func:`outputs_into` calls, as written here: any flow law and static law, chosen
+#: at each call. :data:`OUTPUT_LAWS` names the ones each right-hand side steps instead.
+flows, muscle_forces = muscle_flows, forces
+#: The laws :func:`outputs_into` is compiled with for each right-hand side of
+#: :data:`RHS_BY_LAW` (``pamsim.engine.dispatch.outputs_along`` renders it so): a run's
+#: outputs compile the laws its step compiles, and no others.
+OUTPUT_LAWS = {
+    "rhs_into_orifice": {"flows": "orifice_flows", "muscle_forces": "tondu_lopez_forces"},
+    "rhs_into_iso6358": {"flows": "iso6358_flows", "muscle_forces": "tondu_lopez_forces"},
+    "rhs_into_orifice_any_law": {"flows": "orifice_flows", "muscle_forces": "forces"},
+    "rhs_into_iso6358_any_law": {"flows": "iso6358_flows", "muscle_forces": "forces"},
+}
+
+
 @njit(cache=True, error_model="numpy")
 def outputs_into(x, u, p, y):
     """Named outputs (:data:`OUTPUT_NAMES`) of the plant at one state, written into ``y``."""
     eps1, eps2, rate1, rate2 = kinematics(x, p)
-    f1, f2 = forces(x, p, eps1, eps2, rate1, rate2)
-    mdot1, mdot2 = muscle_flows(x, u, p)
+    f1, f2 = muscle_forces(x, p, eps1, eps2, rate1, rate2)
+    mdot1, mdot2 = flows(x, u, p)
     y[0], y[1], y[2], y[3], y[4], y[5] = eps1, eps2, f1, f2, mdot1, mdot2
     y[6] = volume_from_coefficients(eps1, p[FLEXOR + VOLUME_SCALE], p[FLEXOR + COS2],
                                     p[FLEXOR + REST_LENGTH])
@@ -459,20 +473,22 @@ def outputs_into(x, u, p, y):
                                     p[EXTENSOR + REST_LENGTH])
 
 
-def outputs_along(states, commands, p):
+def outputs_along(states, commands, p, rows=None):
     """:func:`outputs_into` for every row of a trajectory; returns shape (n, N_OUTPUTS).
 
-    ``commands`` is (n,) for one valve or (n, 2).
+    ``commands`` is (n,) for one valve or (n, 2); ``rows`` is the compiled loop over the
+    rows to use (default :func:`outputs_rows`: any flow law and static law;
+    ``pamsim.engine.dispatch.outputs_along`` gives the one of the run's laws).
     """
     commands = np.asarray(commands, dtype=np.float64)
     if commands.ndim == 1:
         commands = np.stack([commands, np.zeros_like(commands)], axis=1)
-    return _outputs_along(np.ascontiguousarray(states, dtype=np.float64),
-                          np.ascontiguousarray(commands), p)
+    return (outputs_rows if rows is None else rows)(
+        np.ascontiguousarray(states, dtype=np.float64), np.ascontiguousarray(commands), p)
 
 
 @njit(cache=True, error_model="numpy")
-def _outputs_along(states, commands, p):
+def outputs_rows(states, commands, p):
     n = states.shape[0]
     y = np.empty((n, N_OUTPUTS))
     for i in range(n):
@@ -537,6 +553,15 @@ TRACKED_STATES, TRACKED_SCALES = SPEC.tracked_states, SPEC.tracked_scales
 N_REFERENCE = SPEC.n_reference_columns
 
 
+def static_law_of(p: np.ndarray):
+    """The compiled static law to call from Python for the muscles of ``p``:
+    ``static_force(p, base, p_gauge, eps)`` for any law, or the Tondu-Lopez law itself when
+    both muscles hold it (the same arithmetic, and no other law compiled for it)."""
+    if muscle_block.tondu_lopez_only(p, (FLEXOR, EXTENSOR)):
+        return tondu_lopez_static_force
+    return static_force
+
+
 def static_force_gain(plant: KneeParams, theta: float,
                       p: np.ndarray | None = None) -> tuple[float, float]:
     """Static force per unit gauge pressure of each muscle at a joint angle [N/Pa].
@@ -547,7 +572,8 @@ def static_force_gain(plant: KneeParams, theta: float,
     """
     p = pack(plant) if p is None else p
     eps1, eps2 = contractions(theta, p)
-    return static_force(p, FLEXOR, 1.0, eps1), static_force(p, EXTENSOR, 1.0, eps2)
+    law = static_law_of(p)
+    return law(p, FLEXOR, 1.0, eps1), law(p, EXTENSOR, 1.0, eps2)
 
 
 def linear_static_laws(p: np.ndarray) -> bool:
@@ -567,10 +593,10 @@ def balancing_pressure(p: np.ndarray, theta: float, load: float, total: float,
     from scipy.optimize import brentq
 
     eps1, eps2 = contractions(theta, p)
+    law = static_law_of(p)
 
     def balance(p1):
-        return (static_force(p, FLEXOR, p1, eps1) - static_force(p, EXTENSOR, total - p1, eps2)
-                - load)
+        return law(p, FLEXOR, p1, eps1) - law(p, EXTENSOR, total - p1, eps2) - load
 
     low, high = max(0.0, total - highest), min(highest, total)
     if low > high or balance(low) > 0.0 or balance(high) < 0.0:

@@ -96,7 +96,9 @@ class SimulationResult:
     @cached_property
     def outputs(self) -> np.ndarray:
         """Plant outputs at every sample, shape (n, len(OUTPUT_NAMES))."""
-        return self._plant.outputs_along(self.states, self.commands, self.params)
+        from pamsim.engine.dispatch import outputs_along
+
+        return outputs_along(self._plant, self.states, self.commands, self.params)
 
     @property
     def _commands(self) -> tuple[str, ...]:
