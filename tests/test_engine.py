@@ -291,6 +291,6 @@ def test_a_runs_outputs_are_compiled_with_its_laws_and_equal_the_generic_outputs
     assert_within_ulps(result.outputs, generic, 4, err_msg=rhs)
     assert f"outputs_knee_{rhs}" in dispatch._LOADED
     rendered = dispatch._LOADED[f"outputs_knee_{rhs}"]
-    bound = knee.OUTPUT_LAWS[rhs]
+    bound = knee.VARIANTS[rhs]
     assert rendered.flows is getattr(knee, bound["flows"])
     assert rendered.muscle_forces is getattr(knee, bound["muscle_forces"])

@@ -1,4 +1,5 @@
 """The one loop source, its rendered kernels, the generated layout and the plant protocol."""
+import inspect
 import math
 import typing
 
@@ -80,7 +81,10 @@ def test_kernels_are_rendered_from_the_loop_file_itself():
     generic = codegen.render_step("knee", "rhs_into", None)
     assert stepper in generic and generic.endswith("step = rk_step\n")
     rk4 = codegen.render_step("knee", "rhs_into_orifice", TABLEAUS["rk4"])
-    assert "rhs_into_orifice as rhs_into" in rk4
+    # the knee's rhs_into as written, its laws bound to the variant's
+    assert "orifice_flows as flows, tondu_lopez_derivatives_into as derivatives" in rk4
+    assert inspect.getsource(knee.rhs_into.py_func) in rk4
+    assert inspect.getsource(knee.outputs_into.py_func) in rk4
     assert rk4.endswith(codegen.render_stepper(TABLEAUS["rk4"]))
 
 

@@ -3,12 +3,15 @@
 :mod:`pamsim.engine.loop` is real code that runs as it is; its ``# <bindings>``
 block names the stepper, the plant and the controller it calls. What is rendered:
 
-- a **step module** per plant x flow law x tableau (:func:`render_step`): for a
-  built-in tableau, the step written out stage by stage with the coefficients as
-  literals (so the compiler folds them and drops the zero ones) and the right-hand
-  side specialised to the valve's flow law (:func:`render_stepper`, rendered from
-  the tableau's data; the plants' right-hand sides are inlined into it); for any
-  other tableau, :mod:`pamsim.engine.stepper` itself, rebound to the plant;
+- a **step module** per plant x variant x tableau (:func:`render_step`): the plant's
+  right-hand side as it is written, with the variant's laws bound (:func:`render_variant`:
+  the valve's flow law, and the static law when both muscles hold Tondu-Lopez's), and, for
+  a built-in tableau, the step written out stage by stage with the coefficients as
+  literals (so the compiler folds them and drops the zero ones; :func:`render_stepper`,
+  rendered from the tableau's data; the right-hand side is inlined into it); for any
+  other tableau, :mod:`pamsim.engine.stepper` itself;
+- an **outputs module** per plant x variant (:func:`render_outputs`): the plant's
+  ``outputs_into`` with the same laws bound;
 - a **kernel module** per step x controller (:func:`render_kernel`): the loop file
   with its block replaced, importing the step from its module.
 
@@ -115,12 +118,40 @@ def module_path(name: str, package: str) -> str:
     return name
 
 
-def plant_bindings(plant: str, rhs: str) -> str:
-    """Imports of a plant module's protocol, its right-hand side bound as ``rhs_into``."""
+def plant_bindings(plant: str) -> str:
+    """Imports of a plant module's protocol: its sizes and the functions the loop calls."""
     plant = module_path(plant, "pamsim.plants")
     return (f"from {plant} import (N_INPUTS, N_MEASUREMENTS, N_REFERENCE,\n"
             f"    N_STATES, TRACKED_SCALES, TRACKED_STATES, check_state, constrain, inputs_of,\n"
-            f"    measure_into, {rhs} as rhs_into)\n")
+            f"    measure_into)\n")
+
+
+def render_variant(plant: str, variant: str) -> str:
+    """The plant's :data:`SPECIALISED` functions with one variant's laws bound.
+
+    A plant module that declares ``VARIANTS`` and ``SPECIALISED`` writes each specialised
+    function once (the knee's ``rhs_into`` and ``outputs_into``), calling its laws by
+    names bound at module level to the laws chosen at each call (``flows``,
+    ``derivatives``, ...); ``VARIANTS[variant]`` binds those names to other functions of
+    the module (``{"flows": "orifice_flows", ...}``). The rendered text imports the
+    module's names, rebinds these, and repeats the functions' source, so that they
+    compile with the variant's laws only. A plant without ``VARIANTS`` (a user's) names
+    (a user's), or a ``variant`` that is not one of them, names its right-hand side by
+    that name, imported as ``rhs_into``.
+    """
+    import importlib
+    import inspect
+
+    path = module_path(plant, "pamsim.plants")
+    module = importlib.import_module(path)
+    laws = getattr(module, "VARIANTS", {}).get(variant)
+    if laws is None:  # a right-hand side by its own name (a user's, or the generic one)
+        return f"from {path} import N_STATES, {variant} as rhs_into  # noqa: F401\n"
+    bound = ", ".join(f"{law} as {name}" for name, law in laws.items())
+    functions = (getattr(module, name) for name in module.SPECIALISED)  # plain, without JIT
+    sources = "\n\n".join(inspect.getsource(getattr(f, "py_func", f)) for f in functions)
+    return (f"from {path} import *  # noqa: F403  (the names the functions below read)\n"
+            f"from {path} import {bound}  # noqa: F401\n\n\n" + sources)
 
 
 def render_step(plant: str, rhs: str, tableau: ButcherTableau | None) -> str:
@@ -135,7 +166,8 @@ def render_step(plant: str, rhs: str, tableau: ButcherTableau | None) -> str:
     plant : str
         Module name under :mod:`pamsim.plants` (e.g. ``"knee"``).
     rhs : str
-        The plant's right-hand side to step (e.g. ``"rhs_into_orifice"``).
+        The plant's variant to step (a key of its ``VARIANTS``, e.g.
+        ``"rhs_into_orifice"``: :func:`render_variant`), or the name of its right-hand side.
     tableau : ButcherTableau or None
         A built-in tableau to write in, or None for the generic stepper.
     """
@@ -148,7 +180,7 @@ def render_step(plant: str, rhs: str, tableau: ButcherTableau | None) -> str:
         _, _, body = split_bindings(STEPPER_SOURCE.read_text(encoding="utf-8"))
         stepper = body + "\n\nstep = rk_step\n"
         what = "pamsim/engine/stepper.py"
-    return (STEP_HEADER.format(key=key, what=what) + OPEN + plant_bindings(plant, rhs) + CLOSE
+    return (STEP_HEADER.format(key=key, what=what) + OPEN + render_variant(plant, rhs) + CLOSE
             + stepper)
 
 
@@ -167,7 +199,7 @@ def render_kernel(plant: str, rhs: str, controller: str, step_module: str) -> st
         Import name of the step module (:func:`render_step`), loaded before the kernel.
     """
     key = f"plant {plant} ({rhs}), controller {controller}, step {step_module}"
-    bindings = (plant_bindings(plant, rhs)
+    bindings = (plant_bindings(plant)
                 + f"from {module_path(controller, 'pamsim.controllers')} import update as "
                   "controller_update\n"
                 + f"from {step_module} import step\n")
@@ -190,35 +222,14 @@ from numba import njit  # noqa: F401
 '''
 
 
-def render_outputs(plant: str, rhs: str, laws: dict[str, str]) -> str:
-    """The source of a plant's ``outputs_into`` and its loop over rows, with the names it
-    calls rebound to one right-hand side's laws.
-
-    A plant module that declares ``OUTPUT_LAWS`` writes ``outputs_into`` once, calling
-    its laws by names bound at module level (the knee: ``flows`` and ``muscle_forces``,
-    any law chosen at each call); here those names are bound to the laws ``rhs`` steps
-    (``{"flows": "orifice_flows", ...}``), so that its outputs compile those laws only.
-
-    Parameters
-    ----------
-    plant : str
-        Module name under :mod:`pamsim.plants`, or a user's module path.
-    rhs : str
-        The right-hand side whose laws are bound (named in the header).
-    laws : dict
-        ``{name outputs_into calls: name of the plant module's law}``.
-    """
-    import importlib
-    import inspect
-
-    path = module_path(plant, "pamsim.plants")
-    module = importlib.import_module(path)
-    source = inspect.getsource(module.outputs_into.py_func)
-    bound = ", ".join(f"{law} as {name}" for name, law in laws.items())
-    what = ", ".join(f"{name} = {law}" for name, law in laws.items())
-    return (OUTPUTS_HEADER.format(plant=plant, rhs=rhs, laws=what)
-            + f"from {path} import *  # noqa: F403  (the names outputs_into reads)\n"
-            + f"from {path} import {bound}  # noqa: F401\n\n\n" + source + '''
+def render_outputs(plant: str, variant: str) -> str:
+    """The source of a plant's ``outputs_into`` and its loop over rows (``outputs_rows``),
+    compiled with one variant's laws (:func:`render_variant`), so that a run's outputs
+    compile the laws its step compiles and no others."""
+    laws = ", ".join(f"{name} = {law}" for name, law in
+                     _variants(plant)[variant].items())
+    return (OUTPUTS_HEADER.format(plant=plant, rhs=variant, laws=laws)
+            + render_variant(plant, variant) + '''
 
 @njit(cache=True, error_model="numpy")
 def outputs_rows(states, commands, p):
@@ -228,3 +239,9 @@ def outputs_rows(states, commands, p):
         outputs_into(states[i], inputs_of(commands[i]), p, y[i])  # noqa: F405
     return y
 ''')
+
+
+def _variants(plant: str) -> dict:
+    import importlib
+
+    return importlib.import_module(module_path(plant, "pamsim.plants")).VARIANTS

@@ -131,8 +131,9 @@ def kernel(plant: str, rhs: str, controller: str, tableau: ButcherTableau) -> ty
 
 def outputs_along(plant, states, commands, p):
     """A plant's outputs along a trajectory (its ``outputs_along``), compiled with the laws
-    of the run's right-hand side where the plant declares them (``OUTPUT_LAWS``: the
-    knee), so that the outputs of a run compile no law its step does not.
+    of the run's variant where the plant specialises ``outputs_into`` (``VARIANTS`` and
+    ``SPECIALISED``: the knee), so that the outputs of a run compile no law its step
+    does not.
 
     Parameters
     ----------
@@ -141,8 +142,7 @@ def outputs_along(plant, states, commands, p):
     states, commands, p
         As the plant's ``outputs_along`` takes them.
     """
-    laws = getattr(plant, "OUTPUT_LAWS", None)
-    if laws is None:
+    if "outputs_into" not in getattr(plant, "SPECIALISED", ()):
         return plant.outputs_along(states, commands, p)
     rhs = plant.RHS_BY_LAW[plant.flow_law_name(p)]
     name = plant.__name__.removeprefix("pamsim.plants.")
@@ -150,7 +150,7 @@ def outputs_along(plant, states, commands, p):
     if key not in _LOADED:
         _DESCRIPTIONS[f"pamsim._kernels.{key}"] = f"the {name} plant's outputs ({rhs})"
         _LOADED[key] = _load(key, external_sources(plant.__name__)
-                             + render_outputs(name, rhs, laws[rhs]))
+                             + render_outputs(name, rhs))
     return plant.outputs_along(states, commands, p, rows=_LOADED[key].outputs_rows)
 
 

@@ -353,37 +353,26 @@ def valve_lag_into(x, u, p, dx):
             dx[VALVE_2] = (min(max(u[1], -1.0), 1.0) - x[VALVE_2]) / tau
 
 
-@njit(cache=True, error_model="numpy", inline="always")
-def rhs_into_orifice(t, x, u, p, dx):
-    """:func:`rhs_into` for a valve with the orifice law and Tondu-Lopez muscles (kernels
-    specialised to them call this)."""
-    mdot1, mdot2 = orifice_flows(x, u, p)
-    tondu_lopez_derivatives_into(x, u, p, mdot1, mdot2, dx)
-    valve_lag_into(x, u, p, dx)
-
-
-@njit(cache=True, error_model="numpy", inline="always")
-def rhs_into_iso6358(t, x, u, p, dx):
-    """:func:`rhs_into` for a valve with the ISO 6358 law and Tondu-Lopez muscles."""
-    mdot1, mdot2 = iso6358_flows(x, u, p)
-    tondu_lopez_derivatives_into(x, u, p, mdot1, mdot2, dx)
-    valve_lag_into(x, u, p, dx)
-
-
-@njit(cache=True, error_model="numpy", inline="always")
-def rhs_into_orifice_any_law(t, x, u, p, dx):
-    """:func:`rhs_into` for a valve with the orifice law and any static laws."""
-    mdot1, mdot2 = orifice_flows(x, u, p)
-    derivatives_into(x, u, p, mdot1, mdot2, dx)
-    valve_lag_into(x, u, p, dx)
-
-
-@njit(cache=True, error_model="numpy", inline="always")
-def rhs_into_iso6358_any_law(t, x, u, p, dx):
-    """:func:`rhs_into` for a valve with the ISO 6358 law and any static laws."""
-    mdot1, mdot2 = iso6358_flows(x, u, p)
-    derivatives_into(x, u, p, mdot1, mdot2, dx)
-    valve_lag_into(x, u, p, dx)
+#: The laws :func:`rhs_into` and :func:`outputs_into` call, as written here: any flow law
+#: and static law, chosen at each call. :data:`VARIANTS` names the ones each specialised
+#: right-hand side binds instead.
+flows, derivatives, muscle_forces = muscle_flows, derivatives_into, forces
+#: The functions a step module and an outputs module compile with a variant's laws
+#: bound (pamsim.engine.codegen.render_variant): written once, here.
+SPECIALISED = ("rhs_into", "outputs_into")
+#: The plant's variants by name (the kernels' keys): the laws :data:`SPECIALISED` call,
+#: bound to the flow law and static laws of a run (Tondu-Lopez known in both muscles, or
+#: any law, chosen at each call), so that a run compiles the laws it uses and no others.
+VARIANTS = {
+    "rhs_into_orifice": {"flows": "orifice_flows", "derivatives": "tondu_lopez_derivatives_into",
+                         "muscle_forces": "tondu_lopez_forces"},
+    "rhs_into_iso6358": {"flows": "iso6358_flows", "derivatives": "tondu_lopez_derivatives_into",
+                         "muscle_forces": "tondu_lopez_forces"},
+    "rhs_into_orifice_any_law": {"flows": "orifice_flows", "derivatives": "derivatives_into",
+                                 "muscle_forces": "forces"},
+    "rhs_into_iso6358_any_law": {"flows": "iso6358_flows", "derivatives": "derivatives_into",
+                                 "muscle_forces": "forces"},
+}
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -403,12 +392,12 @@ def rhs_into(t, x, u, p, dx):
     dx : ndarray, shape (N_STATES,)
         Output: dx/dt.
     """
-    mdot1, mdot2 = muscle_flows(x, u, p)
-    derivatives_into(x, u, p, mdot1, mdot2, dx)
+    mdot1, mdot2 = flows(x, u, p)
+    derivatives(x, u, p, mdot1, mdot2, dx)
     valve_lag_into(x, u, p, dx)
 
 
-#: The right-hand side specialised to each flow law, by name (for the kernel generator).
+#: The variant (:data:`VARIANTS`) that steps each flow law, by name (the kernels' key).
 #: ``-any-law``: with a static law other than Tondu-Lopez in a muscle, chosen at each call.
 RHS_BY_LAW = {"orifice": "rhs_into_orifice", "iso6358": "rhs_into_iso6358",
               "orifice-any-law": "rhs_into_orifice_any_law",
@@ -446,20 +435,6 @@ def rhs(t: float, x: np.ndarray, u, p: np.ndarray) -> np.ndarray:
     return dx
 
 
-#: The laws :func:`outputs_into` calls, as written here: any flow law and static law, chosen
-#: at each call. :data:`OUTPUT_LAWS` names the ones each right-hand side steps instead.
-flows, muscle_forces = muscle_flows, forces
-#: The laws :func:`outputs_into` is compiled with for each right-hand side of
-#: :data:`RHS_BY_LAW` (``pamsim.engine.dispatch.outputs_along`` renders it so): a run's
-#: outputs compile the laws its step compiles, and no others.
-OUTPUT_LAWS = {
-    "rhs_into_orifice": {"flows": "orifice_flows", "muscle_forces": "tondu_lopez_forces"},
-    "rhs_into_iso6358": {"flows": "iso6358_flows", "muscle_forces": "tondu_lopez_forces"},
-    "rhs_into_orifice_any_law": {"flows": "orifice_flows", "muscle_forces": "forces"},
-    "rhs_into_iso6358_any_law": {"flows": "iso6358_flows", "muscle_forces": "forces"},
-}
-
-
 @njit(cache=True, error_model="numpy")
 def outputs_into(x, u, p, y):
     """Named outputs (:data:`OUTPUT_NAMES`) of the plant at one state, written into ``y``."""
@@ -478,7 +453,7 @@ def outputs_along(states, commands, p, rows=None):
 
     ``commands`` is (n,) for one valve or (n, 2); ``rows`` is the compiled loop over the
     rows to use (default :func:`outputs_rows`: any flow law and static law;
-    ``pamsim.engine.dispatch.outputs_along`` gives the one of the run's laws).
+    ``pamsim.engine.dispatch.outputs_along`` gives the one of the run's variant).
     """
     commands = np.asarray(commands, dtype=np.float64)
     if commands.ndim == 1:

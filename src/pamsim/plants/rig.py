@@ -312,22 +312,16 @@ def derivatives_into(x, u, p, mdot, dx):
     dx[CONTROL] = 0.0
 
 
-@njit(cache=True, error_model="numpy", inline="always")
-def rhs_into_orifice(t, x, u, p, dx):
-    """:func:`rhs_into` for a valve with the orifice law (kernels specialised to it call this)."""
-    derivatives_into(x, u, p, orifice_flow(x, u, p), dx)
-
-
-@njit(cache=True, error_model="numpy", inline="always")
-def rhs_into_iso6358(t, x, u, p, dx):
-    """:func:`rhs_into` for a valve with the ISO 6358 law."""
-    derivatives_into(x, u, p, iso6358_flow(x, u, p), dx)
-
-
-@njit(cache=True, error_model="numpy", inline="always")
-def rhs_into_regulator(t, x, u, p, dx):
-    """:func:`rhs_into` for a muscle fed by the pressure regulator."""
-    derivatives_into(x, u, p, regulator_flow(x, u, p), dx)
+#: The law :func:`rhs_into` calls for the muscle's flow, as written here: the regulator's
+#: or the valve's, chosen at each call. :data:`VARIANTS` binds each one instead.
+flow = mass_flow
+#: The functions a step module compiles with a variant's laws bound
+#: (pamsim.engine.codegen.render_variant): written once, here.
+SPECIALISED = ("rhs_into",)
+#: The rig's variants by name (the kernels' keys): the flow law each binds.
+VARIANTS = {"rhs_into_orifice": {"flow": "orifice_flow"},
+            "rhs_into_iso6358": {"flow": "iso6358_flow"},
+            "rhs_into_regulator": {"flow": "regulator_flow"}}
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -347,10 +341,10 @@ def rhs_into(t, x, u, p, dx):
     dx : ndarray, shape (N_STATES,)
         Output: dx/dt.
     """
-    derivatives_into(x, u, p, mass_flow(x, u, p), dx)
+    derivatives_into(x, u, p, flow(x, u, p), dx)
 
 
-#: The right-hand side specialised to each flow law, by name (for the kernel generator).
+#: The variant (:data:`VARIANTS`) that steps each flow law, by name (the kernels' key).
 RHS_BY_LAW = {"orifice": "rhs_into_orifice", "iso6358": "rhs_into_iso6358",
               "regulator": "rhs_into_regulator"}
 
