@@ -233,3 +233,23 @@ def test_shipped_example_records_are_reproducible_and_replay(tmp_path, capsys):
                  str(records / "rig_dmsp10_vppm_synthetic.csv"), "--columns-file",
                  str(examples / "columns.toml"), "--out", str(tmp_path / "replay")]) == 0
     assert "NRMSE stroke" in capsys.readouterr().out
+
+
+def test_a_regulators_slew_rate_is_fitted_from_its_steps(steps, tmp_path):
+    """A record of a slew-limited regulator (6 bar/s rising, 4 bar/s falling) fitted from
+    start values 40 % off recovers both rates to 1 %; the same record fitted with the
+    pilot lag alone predicts the unseen steps three times worse or more."""
+    truth = dmsp10_vppm_rig(regulator={"rise_rate_bar_s": 6.0, "fall_rate_bar_s": 4.0})
+    data = record_of(truth, steps, tmp_path / "slew.csv")
+    start = dmsp10_vppm_rig(regulator={"rise_rate_bar_s": 3.6, "fall_rate_bar_s": 5.6})
+    result = fit_dynamic(RigScenario(rig=start), data, ("rise_rate", "fall_rate"),
+                         fit_window=(0.0, 3.0), score_window=(3.0, 6.0))
+    fitted = {p.name: p for p in result.parameters}
+    for name, true in (("rise_rate", 6.0), ("fall_rate", 4.0)):
+        p = fitted[name]
+        assert p.value == pytest.approx(true, rel=0.01) and p.status == "ok", p
+    lag_only = fit_dynamic(RigScenario(rig=dmsp10_vppm_rig()), data, ("tau_fill",),
+                           fit_window=(0.0, 3.0), score_window=(3.0, 6.0))
+    worst = max(lag_only.windows["score"].nrmse_pct.values())
+    assert worst > 3.0 * max(result.windows["score"].nrmse_pct.values()), (
+        lag_only.windows["score"].nrmse_pct, result.windows["score"].nrmse_pct)

@@ -112,3 +112,40 @@ def test_regulator_rig_lifts_a_load_and_matches_the_oracle():
     with pytest.raises(ValueError, match=r"regulator set points must be finite and lie in \[0, "
                                          r"10\] V"):
         simulate_rig(rig, times=[0.0, 0.1], commands=[1.0, 11.0])
+
+
+def test_slew_rate_limit_hand_values():
+    from pamsim.laws.regulator import slew_limited
+
+    assert slew_limited(1.0e6, 6.0e5, 0.0) == 6.0e5       # limited while rising
+    assert slew_limited(-1.0e6, 6.0e5, 0.0) == -1.0e6     # no limit set falling
+    assert slew_limited(-1.0e6, 0.0, 2.0e5) == -2.0e5
+    assert slew_limited(3.0e5, 6.0e5, 2.0e5) == 3.0e5     # within the limits: the lag's own
+    assert slew_limited(7.0e5, 0.0, 0.0) == 7.0e5         # 0 and 0: no limit at all
+
+
+def test_a_slew_limited_regulator_climbs_at_its_rate_whatever_the_steps_size():
+    """Steps of 0.6 and 2.7 bar on a muscle held on its stop: with a rising limit of
+    6 bar/s both climb at 6 bar/s (a lag alone climbs the larger step faster), fall at the
+    falling limit, and settle where the unlimited regulator settles; off by default, the
+    run is the unlimited one."""
+    t = np.round(np.arange(0, 2.5, 0.002), 9)
+    u = np.where(t < 0.5, 1.0, np.where(t < 1.2, 4.5, 0.5))  # 0.6 bar, then +2.1, then -2.4
+
+    def gauge(**regulator):
+        rig = RigParams(load_kg=900.0, regulator={"fill_time_constant_s": 0.03,
+                                                  "exhaust_time_constant_s": 0.06, **regulator})
+        run = simulate_rig(rig, times=t, commands=u, command_before=0.0)
+        return (run.pressure - rig.pneumatics.atmospheric_pressure) / BAR
+
+    free, limited = gauge(), gauge(rise_rate_bar_s=6.0, fall_rate_bar_s=4.0)
+    slope = np.diff(limited) / np.diff(t)
+    first, second, third = (t[1:] < 0.5), (t[1:] > 0.5) & (t[1:] < 1.2), t[1:] > 1.2
+    assert slope[first].max() == pytest.approx(6.0, rel=0.02)
+    assert slope[second].max() == pytest.approx(6.0, rel=0.02)
+    assert slope[third].min() == pytest.approx(-4.0, rel=0.02)
+    assert (np.diff(free) / np.diff(t))[second].max() > 20.0  # the lag alone: far faster
+    for end in (0.5, 1.2, 2.5):  # settled where the unlimited regulator settles
+        k = np.searchsorted(t, end) - 1
+        assert limited[k] == pytest.approx(free[k], abs=2e-3)
+    np.testing.assert_array_equal(gauge(rise_rate_bar_s=0.0, fall_rate_bar_s=0.0), free)

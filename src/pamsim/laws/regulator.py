@@ -12,7 +12,10 @@ or vents it to the atmosphere until the outlet pressure equals it. Modelled as
    :func:`pamsim.run.rig.delayed_commands`);
 3. **pilot lag** (:func:`pilot_rate`): the control pressure follows the set
    pressure with a first-order lag whose time constant differs for filling and
-   exhausting;
+   exhausting, its rate limited (:func:`slew_limited`, off by default) to a rising
+   and a falling slew rate of its own: a regulator whose pressure climbs at about the
+   same rate whatever the size of the step (records of VPPM-class units show it) is
+   slew-rate limited, not a first-order lag or a flow limit;
 4. **main stage** (:func:`regulator_mass_flow`): the outlet follows the control
    pressure with the main stage's own time constant, the flow that takes
    (``V (p_c - p) / (R T tau_m)``) limited by the regulator's flow capacity
@@ -58,6 +61,22 @@ def pilot_rate(control, target, fill_time_constant, exhaust_time_constant):
     """
     tau = fill_time_constant if target > control else exhaust_time_constant
     return (target - control) / tau
+
+
+@njit(cache=True, error_model="numpy")
+def slew_limited(rate, rise_limit, fall_limit):
+    """A pressure rate [Pa/s] limited to rise at most ``rise_limit`` and to fall at most
+    ``fall_limit`` [Pa/s, both >= 0; 0 sets no limit on that side].
+
+    The slew-rate limit of an amplifier or a pilot valve: within the limits the rate
+    is the lag's own, and a large step is followed at the limiting rate, so that steps
+    of any size climb (or fall) at the same rate once they are large enough.
+    """
+    if rise_limit > 0.0 and rate > rise_limit:
+        return rise_limit
+    if fall_limit > 0.0 and rate < -fall_limit:
+        return -fall_limit
+    return rate
 
 
 @njit(cache=True, error_model="numpy")

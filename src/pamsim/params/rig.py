@@ -43,7 +43,8 @@ class RegulatorParams(Params):
     The set-point signal ``u`` [V] sets ``p_set = G (u - u0)`` (gauge) above the
     dead zone ``u0``, saturated at ``max_set_pressure_bar`` and at supply; it acts
     after a transport delay, through a pilot lag (different time constants for
-    filling and exhausting), and a main stage that brings the outlet to the pilot's
+    filling and exhausting, and optional slew-rate limits of its own each way), and a
+    main stage that brings the outlet to the pilot's
     pressure with its own time constant, passing at most the regulator's flow
     capacity, rated in normal litres per minute from 6 to 5 bar gauge as catalogues
     do (:mod:`pamsim.laws.regulator`).
@@ -71,6 +72,15 @@ class RegulatorParams(Params):
         0.04, "s", "Time constant of the pilot stage while the set pressure falls",
         NOT_ON_DATASHEET + "; regulators usually vent slower than they fill", ge=1.0e-3,
         le=10.0)
+    rise_rate_bar_s: float = si_quantity(
+        0.0, "bar/s", "Slew-rate limit of the pilot pressure while it rises (0: none)",
+        "off by default; records of a DMSP-10 on a VPPM-class regulator climb at about 6 bar/s "
+        "whatever the step's size: fit it (pamsim fit-dynamic)", si="rise_rate",
+        si_unit="Pa/s", ge=0.0, le=1.0e3)
+    fall_rate_bar_s: float = si_quantity(
+        0.0, "bar/s", "Slew-rate limit of the pilot pressure while it falls (0: none)",
+        "off by default: fit it to your record", si="fall_rate", si_unit="Pa/s", ge=0.0,
+        le=1.0e3)
     fill_flow_l_min: float = si_quantity(
         1400.0, "l/min", "Flow capacity of the fill path 1 -> 2: standard nominal flow (ANR, "
         "6 -> 5 bar gauge)", VPPM, si="fill_conductance", si_unit="m^3/(s Pa)", ge=1.0,
@@ -100,6 +110,16 @@ class RegulatorParams(Params):
     def max_set_pressure(self) -> float:
         """Top of the range [Pa, gauge]."""
         return self.max_set_pressure_bar * BAR
+
+    @property
+    def rise_rate(self) -> float:
+        """Rising slew-rate limit [Pa/s] (0: none)."""
+        return self.rise_rate_bar_s * BAR
+
+    @property
+    def fall_rate(self) -> float:
+        """Falling slew-rate limit [Pa/s] (0: none)."""
+        return self.fall_rate_bar_s * BAR
 
     @property
     def fill_conductance(self) -> float:

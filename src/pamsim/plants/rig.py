@@ -60,7 +60,7 @@ from pamsim.laws.flow import flow_constants, orifice_mass_flow_from_constants
 from pamsim.laws.iso6358 import iso6358_mass_flow
 from pamsim.laws.maxwell_slip import clamp_element, element_parameters, element_rate
 from pamsim.laws.muscle import dynamic_force_from_static
-from pamsim.laws.regulator import pilot_rate, regulator_mass_flow, set_pressure
+from pamsim.laws.regulator import pilot_rate, regulator_mass_flow, set_pressure, slew_limited
 from pamsim.laws.valve import dead_band_opening, three_way_openings
 from pamsim.params import PneumaticParams, ValveParams
 from pamsim.params.rig import CreepParams, HysteresisParams, RegulatorParams, RigParams
@@ -137,10 +137,11 @@ P_SUPPLY, P_ATM, TEMPERATURE, GAS_CONSTANT, GAMMA, POLYTROPIC, LAMINAR_RATIO = L
 (MASS, PRELOAD, SPRING_RATE, DEAD_VOLUME, GRAVITY, HAS_STOP, STOP) = LAYOUT.get(
     "rig.load_kg", "rig.preload_N", "rig.spring_rate", "rig.dead_volume", "rig.gravity_m_s2",
     "rig.has_stop", "rig.stop_contraction")
-(GAIN, DEAD_ZONE, MAX_SET, FILL_TAU, EXHAUST_TAU, FILL_C, EXHAUST_C, REG_CRITICAL, MAIN_TAU,
- REGULATED) = LAYOUT.get(
+(GAIN, DEAD_ZONE, MAX_SET, FILL_TAU, EXHAUST_TAU, RISE_RATE, FALL_RATE, FILL_C, EXHAUST_C,
+ REG_CRITICAL, MAIN_TAU, REGULATED) = LAYOUT.get(
     "regulator.set_pressure_gain", "regulator.dead_zone_V", "regulator.max_set_pressure",
     "regulator.fill_time_constant_s", "regulator.exhaust_time_constant_s",
+    "regulator.rise_rate", "regulator.fall_rate",
     "regulator.fill_conductance", "regulator.exhaust_conductance", "regulator.critical_ratio",
     "regulator.main_stage_time_constant_s", "fed_by_regulator")
 HYSTERESIS_LAW, SLIP_FORCE, HYSTERESIS_STIFFNESS, BOUC_WEN_EXPONENT = LAYOUT.get(
@@ -305,7 +306,9 @@ def derivatives_into(x, u, p, mdot, dx):
                                               p[ELEMENT_SLIP + i], stroke_rate)
     if p[REGULATED] != 0.0:
         dx[VALVE] = 0.0
-        dx[CONTROL] = pilot_rate(x[CONTROL], target_pressure(u, p), p[FILL_TAU], p[EXHAUST_TAU])
+        dx[CONTROL] = slew_limited(
+            pilot_rate(x[CONTROL], target_pressure(u, p), p[FILL_TAU], p[EXHAUST_TAU]),
+            p[RISE_RATE], p[FALL_RATE])
         return
     tau = p[VALVE_TIME_CONSTANT]
     dx[VALVE] = (min(max(u[0], -1.0), 1.0) - x[VALVE]) / tau if tau > 0.0 else 0.0
