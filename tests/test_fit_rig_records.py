@@ -253,3 +253,15 @@ def test_a_regulators_slew_rate_is_fitted_from_its_steps(steps, tmp_path):
     worst = max(lag_only.windows["score"].nrmse_pct.values())
     assert worst > 3.0 * max(result.windows["score"].nrmse_pct.values()), (
         lag_only.windows["score"].nrmse_pct, result.windows["score"].nrmse_pct)
+
+
+def test_a_regulators_set_point_hysteresis_and_drift_are_fitted(steps, tmp_path):
+    """A record of a regulator with a 0.08 bar band drifting back in 2 s, fitted from start
+    values 40 % off, recovers both to 10 % (the band is a few sensor-noise levels)."""
+    truth = dmsp10_vppm_rig(regulator={"hysteresis_bar": 0.08, "drift_time_s": 2.0})
+    data = record_of(truth, steps, tmp_path / "band.csv")
+    start = dmsp10_vppm_rig(regulator={"hysteresis_bar": 0.048, "drift_time_s": 2.8})
+    result = fit_dynamic(RigScenario(rig=start), data, ("reg_hysteresis", "drift_time"))
+    fitted = {p.name: p for p in result.parameters}
+    assert fitted["reg_hysteresis"].value == pytest.approx(0.08, rel=0.1), fitted
+    assert fitted["drift_time"].value == pytest.approx(2.0, rel=0.1), fitted

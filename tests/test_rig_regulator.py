@@ -149,3 +149,46 @@ def test_a_slew_limited_regulator_climbs_at_its_rate_whatever_the_steps_size():
         k = np.searchsorted(t, end) - 1
         assert limited[k] == pytest.approx(free[k], abs=2e-3)
     np.testing.assert_array_equal(gauge(rise_rate_bar_s=0.0, fall_rate_bar_s=0.0), free)
+
+
+def test_set_point_play_hand_values():
+    """A play of half-width 0.5 V: dragged at 0.5 V behind a command that moves beyond it,
+    held while the command moves within it; with a drift time the offset decays by
+    exp(-dt / tau) over each interval."""
+    from pamsim.laws.regulator import set_point_play
+
+    t = np.arange(6.0)
+    u = np.array([0.0, 2.0, 2.3, 1.0, 1.0, 1.0])
+    np.testing.assert_allclose(set_point_play(t, u, 0.5, 0.0, 0.0),
+                               [0.0, 1.5, 1.8, 1.5, 1.5, 1.5])
+    drifting = set_point_play(t, u, 0.5, 2.0, 0.0)
+    d = math.exp(-0.5)
+    first = 2.0 + (1.5 - 2.0) * d       # 1.5 drifts towards 2.0 over t = 1..2
+    second = max(first, 2.3 - 0.5)      # then the play clamps at 2.3 - 0.5
+    third = 1.0 + 0.5                   # 2.3 + (1.8 - 2.3) d = 2.0 is clamped to 1.5
+    np.testing.assert_allclose(drifting[:4], [0.0, 1.5, second, third])
+    np.testing.assert_allclose(drifting[4:], [1.0 + 0.5 * d, 1.0 + 0.5 * d * d])
+    np.testing.assert_array_equal(set_point_play(t, u, 0.0, 2.0, 0.0), u)  # off
+
+
+def test_a_regulator_with_hysteresis_settles_off_its_map_and_drifts_back():
+    """Up to 3 bar and down to 1.5 bar: with a 0.1 bar band the pressure settles 0.05 bar
+    under the map from below and 0.05 bar above it from above; with a drift time of 1 s
+    the offset is gone after a few seconds. Off by default: the run without a band."""
+    t = np.round(np.arange(0, 7.0, 0.002), 9)
+    u = np.where(t < 1.0, 5.0, 2.5)  # 3 bar, then 1.5 bar gauge on the default map
+
+    def gauge(**regulator):
+        rig = RigParams(load_kg=900.0, regulator=regulator)
+        run = simulate_rig(rig, times=t, commands=u, command_before=0.0)
+        return (run.pressure - rig.pneumatics.atmospheric_pressure) / BAR
+
+    free, banded = gauge(), gauge(hysteresis_bar=0.1)
+    drifting = gauge(hysteresis_bar=0.1, drift_time_s=1.0)
+    at = {s: np.searchsorted(t, s) - 1 for s in (1.0, 1.8, 7.0)}
+    assert banded[at[1.0]] == pytest.approx(free[at[1.0]] - 0.05, abs=2e-3)
+    assert banded[at[1.8]] == pytest.approx(free[at[1.8]] + 0.05, abs=2e-3)
+    assert banded[at[7.0]] == pytest.approx(1.55, abs=2e-3)  # held above the map
+    assert drifting[at[1.8]] < banded[at[1.8]]                # drifting back already
+    assert drifting[at[7.0]] == pytest.approx(1.5, abs=2e-3)  # back on the map
+    np.testing.assert_array_equal(gauge(hysteresis_bar=0.0, drift_time_s=1.0), free)

@@ -99,6 +99,10 @@ FIT_PARAMETERS = {
                                 "tau_exhaust", experiments=_RIG),
     "rise_rate": FitParameter("rise_rate", "regulator", "rise_rate_bar_s", "r_rise",
                               experiments=_RIG),
+    "reg_hysteresis": FitParameter("reg_hysteresis", "regulator", "hysteresis_bar", "h_reg",
+                                   experiments=_RIG),
+    "drift_time": FitParameter("drift_time", "regulator", "drift_time_s", "tau_drift",
+                               experiments=_RIG),
     "fall_rate": FitParameter("fall_rate", "regulator", "fall_rate_bar_s", "r_fall",
                               experiments=_RIG),
     "fill_flow": FitParameter("fill_flow", "regulator", "fill_flow_l_min", "q_fill",
@@ -387,7 +391,7 @@ class RigExperiment(_Experiment):
         return rest_state(rig, gauge, stroke=stroke, creep=creep)
 
     def simulate(self, scenario, window: str = "fit") -> dict[str, np.ndarray]:
-        from pamsim.run.rig import delayed_commands, simulate_rig
+        from pamsim.run.rig import regulator_commands, simulate_rig
 
         rig = scenario.rig
         if not self.windowed:
@@ -395,9 +399,9 @@ class RigExperiment(_Experiment):
         else:
             span = self.windows[window]
             commands = self.commands
-            if rig.regulator is not None and rig.regulator.dead_time_s > 0.0:
-                commands = delayed_commands(self.data.time, commands, rig.regulator.dead_time_s,
-                                            float(commands[0]))
+            if rig.regulator is not None:  # over the whole record, then the window's part
+                commands = regulator_commands(self.data.time, commands, rig.regulator,
+                                              float(commands[0]))
             result = simulate_rig(rig, times=self.data.time[span.index],
                                   commands=commands[span.index], supply=self.supply,
                                   initial_state=self.start_state(rig, span), delay_applied=True)

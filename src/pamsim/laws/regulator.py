@@ -9,7 +9,12 @@ or vents it to the atmosphere until the outlet pressure equals it. Modelled as
    above a dead zone ``u0`` (the regulator vents fully below it, a VPPM's
    "zero-point suppression"), saturated at the top of its range and at supply;
 2. **transport delay** of the command (applied to the command signal, see
-   :func:`pamsim.run.rig.delayed_commands`);
+   :func:`pamsim.run.rig.delayed_commands`), and **set-point hysteresis** with a slow
+   **drift** (:func:`set_point_play`, off by default): the set point the regulator
+   holds lags the command by half a band in the direction it last moved (a play
+   operator), so that a pressure reached from above settles above the static map and
+   one reached from below settles under it, and the offset relaxes towards the map
+   with a time constant of its own (the slow drift after a falling step);
 3. **pilot lag** (:func:`pilot_rate`): the control pressure follows the set
    pressure with a first-order lag whose time constant differs for filling and
    exhausting, its rate limited (:func:`slew_limited`, off by default) to a rising
@@ -122,3 +127,38 @@ def conductance_from_nominal_flow(flow_l_min: float, critical_ratio: float,
     upstream = upstream_gauge + atmosphere
     phi = iso6358_flow_function((upstream - drop) / upstream, critical_ratio, 0.999, 0.5)
     return flow_l_min * 1.0e-3 / 60.0 / (upstream * phi)
+
+
+def set_point_play(times, commands, half_width: float, drift_time: float, before: float):
+    """The set point a regulator with hysteresis holds for a held command signal.
+
+    A play (backlash) operator of half-width ``half_width`` (in the command's unit):
+    the held set point ``y`` stays while the command ``u`` moves within ``y +-
+    half_width`` and is dragged along at that distance beyond it, so that it lies
+    ``half_width`` below a command reached from below and above one reached from above
+    (a band of ``2 half_width`` in the regulator's static map). With ``drift_time`` > 0
+    [s] the offset ``y - u`` decays towards 0 over each interval by ``exp(-dt /
+    drift_time)`` (the slow drift of a regulator's outlet towards its map after a step);
+    0 keeps it. ``commands`` are held from each of ``times`` on; the signal is at rest
+    at ``before`` ahead of the first sample (the set point starts on it).
+
+    Returns
+    -------
+    ndarray
+        The held set point per sample (``commands`` itself for ``half_width`` = 0).
+    """
+    import numpy as np
+
+    times = np.asarray(times, dtype=np.float64)
+    commands = np.asarray(commands, dtype=np.float64)
+    if half_width <= 0.0:
+        return commands.copy()
+    out = np.empty_like(commands)
+    held = before
+    for k in range(commands.size):
+        if k > 0 and drift_time > 0.0:
+            previous = commands[k - 1]
+            held = previous + (held - previous) * np.exp(-(times[k] - times[k - 1]) / drift_time)
+        held = min(max(held, commands[k] - half_width), commands[k] + half_width)
+        out[k] = held
+    return out

@@ -81,6 +81,15 @@ class RegulatorParams(Params):
         0.0, "bar/s", "Slew-rate limit of the pilot pressure while it falls (0: none)",
         "off by default: fit it to your record", si="fall_rate", si_unit="Pa/s", ge=0.0,
         le=1.0e3)
+    hysteresis_bar: float = quantity(
+        0.0, "bar", "Width of the band of the static map: a set pressure reached from above "
+        "settles this much above one reached from below (0: none)",
+        "off by default; records of a DMSP-10 on a VPPM-class regulator settle 0.03-0.1 bar "
+        "above the map after falling steps: fit it (pamsim fit-dynamic)", ge=0.0, le=2.0)
+    drift_time_s: float = quantity(
+        0.0, "s", "Time constant with which a set point held off the map by the hysteresis "
+        "drifts back to it (0: it stays)", "off by default: fit it to a record's slow "
+        "drift after a falling step", ge=0.0, le=1.0e3)
     fill_flow_l_min: float = si_quantity(
         1400.0, "l/min", "Flow capacity of the fill path 1 -> 2: standard nominal flow (ANR, "
         "6 -> 5 bar gauge)", VPPM, si="fill_conductance", si_unit="m^3/(s Pa)", ge=1.0,

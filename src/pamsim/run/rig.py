@@ -402,6 +402,23 @@ def delayed_commands(times: np.ndarray, commands: np.ndarray, delay: float,
     return out
 
 
+def regulator_commands(times: np.ndarray, commands: np.ndarray, regulator,
+                       before: float) -> np.ndarray:
+    """The set point a regulator acts on, per interval, from its recorded command signal:
+    its set-point hysteresis and drift (:func:`pamsim.laws.regulator.set_point_play`, the
+    band converted to volts through the set-point gain), then its dead time
+    (:func:`delayed_commands`). The commands themselves when both are off."""
+    from pamsim.laws.regulator import set_point_play
+
+    commands = np.asarray(commands, dtype=np.float64)
+    if regulator.hysteresis_bar > 0.0:
+        half_width = 0.5 * regulator.hysteresis_bar / regulator.set_pressure_gain_bar_V
+        commands = set_point_play(times, commands, half_width, regulator.drift_time_s, before)
+    if regulator.dead_time_s > 0.0:
+        commands = delayed_commands(times, commands, regulator.dead_time_s, before)
+    return commands
+
+
 def _checked_times(times) -> np.ndarray:
     requested = np.asarray(times, dtype=np.float64)
     if requested.ndim != 1 or requested.size == 0 or not np.all(np.isfinite(requested)):
@@ -444,8 +461,9 @@ def simulate_rig(rig: RigParams, samples: int = 1001, *, times=None, supply=None
         into the first intervals; default the first command (at rest before the
         record), 0 for the default step at t = 0.
     delay_applied : bool
-        The commands have been delayed by the regulator's dead time already
-        (:func:`delayed_commands` over a longer record): do not delay them again.
+        The commands have been through the regulator's dead time and set-point
+        hysteresis already (:func:`regulator_commands` over a longer record): do not
+        apply them again.
     initial_state : array_like, optional
         The state at the start (:data:`pamsim.plants.rig.STATE_NAMES`); default
         :func:`rest_state` at the rig's start pressure.
@@ -501,8 +519,8 @@ def simulate_rig(rig: RigParams, samples: int = 1001, *, times=None, supply=None
         after = np.ones(requested.size, dtype=bool)
         grid = requested
         before = float(table_commands[0]) if command_before is None else float(command_before)
-    if regulator is not None and regulator.dead_time_s > 0.0 and not delay_applied:
-        table_commands = delayed_commands(grid, table_commands, regulator.dead_time_s, before)
+    if regulator is not None and not delay_applied:
+        table_commands = regulator_commands(grid, table_commands, regulator, before)
     if initial_state is None:
         x0 = rest_state(rig, p=p)
     else:
