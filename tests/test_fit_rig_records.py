@@ -265,3 +265,19 @@ def test_a_regulators_set_point_hysteresis_and_drift_are_fitted(steps, tmp_path)
     fitted = {p.name: p for p in result.parameters}
     assert fitted["reg_hysteresis"].value == pytest.approx(0.08, rel=0.1), fitted
     assert fitted["drift_time"].value == pytest.approx(2.0, rel=0.1), fitted
+
+
+def test_the_added_dead_time_of_an_empty_regulator_is_fitted(tmp_path):
+    """Steps that start from 0 bar and from higher set points: a record with 100 ms more
+    dead time from empty (decaying over 0.5 bar), fitted from 60 ms, recovers it to 10 %."""
+    t = np.round(np.arange(0.0, 6.0, 0.01), 9)
+    u = np.select([t < 0.5, t < 1.5, t < 2.5, t < 3.5, t < 4.5], [0.0, 5.0, 0.0, 3.0, 6.0], 0.0)
+    truth = dmsp10_vppm_rig(regulator={"dead_time_s": 0.04, "empty_dead_time_s": 0.1})
+    path = tmp_path / "empty.csv"
+    write_record(path, synthetic_rig_record(truth, t, u))
+    data = read_mapped_record(path, parse_column_map(RECORD_COLUMNS), rest_length=0.25,
+                              atmospheric_pressure=1e5)
+    start = dmsp10_vppm_rig(regulator={"dead_time_s": 0.04, "empty_dead_time_s": 0.06})
+    result = fit_dynamic(RigScenario(rig=start), data, ("empty_dead_time",))
+    fitted = result.parameters[0]
+    assert fitted.value == pytest.approx(0.1, rel=0.1), fitted

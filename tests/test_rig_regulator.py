@@ -192,3 +192,33 @@ def test_a_regulator_with_hysteresis_settles_off_its_map_and_drifts_back():
     assert drifting[at[1.8]] < banded[at[1.8]]                # drifting back already
     assert drifting[at[7.0]] == pytest.approx(1.5, abs=2e-3)  # back on the map
     np.testing.assert_array_equal(gauge(hysteresis_bar=0.0, drift_time_s=1.0), free)
+
+
+def test_a_delay_of_its_own_per_change_is_the_fixed_delay_when_they_are_equal():
+    from pamsim.run.rig import varying_delay_commands
+
+    rng = np.random.default_rng(5)
+    t = np.cumsum(rng.uniform(0.005, 0.02, 300))
+    u = rng.uniform(0.0, 10.0, 300)
+    for delay in (0.013, 0.2):
+        np.testing.assert_allclose(varying_delay_commands(t, u, np.full(300, delay), 1.5),
+                                   delayed_commands(t, u, delay, 1.5), rtol=1e-9, atol=1e-9)
+
+
+def test_a_step_from_an_empty_regulator_waits_longer():
+    """dead_time 30 ms and 120 ms more from empty, decaying over 0.5 bar: the step from
+    0 bar arrives 150 ms after the command, the step down from 3 bar 30 ms (+ 0.3 us)
+    after it, and with the extra off both arrive 30 ms late."""
+    from pamsim.params import RigParams
+    from pamsim.run.rig import regulator_commands
+
+    t = np.round(np.arange(0.0, 1.0, 0.001), 9)
+    u = np.where(t < 0.2, 0.0, np.where(t < 0.6, 5.0, 2.5))
+    rig = RigParams(regulator={"dead_time_s": 0.03, "empty_dead_time_s": 0.12})
+    arrived = regulator_commands(t, u, rig.regulator, 0.0)
+    first = t[np.argmax(arrived > 2.5)]
+    second = t[np.argmax((t > 0.6) & (arrived < 4.9))]
+    assert first == pytest.approx(0.2 + 0.15, abs=1.5e-3)
+    assert second == pytest.approx(0.6 + 0.03 + 0.12 * math.exp(-3.0 / 0.5), abs=1.5e-3)
+    plain = regulator_commands(t, u, RigParams(regulator={"dead_time_s": 0.03}).regulator, 0.0)
+    np.testing.assert_array_equal(plain, delayed_commands(t, u, 0.03, 0.0))

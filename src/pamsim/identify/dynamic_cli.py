@@ -60,7 +60,8 @@ def add_fit_dynamic_parser(subparsers) -> None:
                              "also mass, preload, spring, dead_volume, the regulator's gain, "
                              "dead_zone, dead_time, tau_fill, tau_exhaust, fill_flow, "
                              "exhaust_flow, tau_main, rise_rate, fall_rate, reg_hysteresis, "
-                             "drift_time, the hysteresis' slip and "
+                             "drift_time, empty_dead_time, empty_pressure, the hysteresis' "
+                             "slip and "
                              "hysteresis_stiffness, the creep's creep and creep_time; default "
                              "cv,cc,cd")
     add_record_options(parser)

@@ -9,7 +9,9 @@ or vents it to the atmosphere until the outlet pressure equals it. Modelled as
    above a dead zone ``u0`` (the regulator vents fully below it, a VPPM's
    "zero-point suppression"), saturated at the top of its range and at supply;
 2. **transport delay** of the command (applied to the command signal, see
-   :func:`pamsim.run.rig.delayed_commands`), and **set-point hysteresis** with a slow
+   :func:`pamsim.run.rig.delayed_commands`; optionally longer for a step that starts from
+   an empty regulator, by a stated model: ``T_d + T_e exp(-p / p_e)`` with ``p`` the set
+   pressure held before the step, :func:`pamsim.run.rig.regulator_commands`), and **set-point hysteresis** with a slow
    **drift** (:func:`set_point_play`, off by default): the set point the regulator
    holds lags the command by half a band in the direction it last moved (a play
    operator), so that a pressure reached from above settles above the static map and

@@ -65,6 +65,15 @@ class RegulatorParams(Params):
     dead_time_s: float = quantity(0.0, "s", "Transport delay from set point to pilot",
                                   NOT_ON_DATASHEET + " (single-muscle records show 30-200 ms)",
                                   ge=0.0, le=2.0)
+    empty_dead_time_s: float = quantity(
+        0.0, "s", "Dead time added to a step that starts from an empty regulator (0 bar "
+        "set): it decays with the set pressure held before the step, as exp(-p / "
+        "empty_pressure_bar) (0: the dead time is the same from any pressure)",
+        "off by default; records of a DMSP-10 on a VPPM-class regulator show 30-180 ms, the "
+        "longest from 0 bar: a stated model to fit (pamsim fit-dynamic)", ge=0.0, le=2.0)
+    empty_pressure_bar: float = quantity(
+        0.5, "bar", "Set pressure over which the added dead time of an empty regulator decays "
+        "(by 1/e)", "a stated model: fit it with empty_dead_time_s", gt=0.0, le=20.0)
     fill_time_constant_s: float = quantity(
         0.02, "s", "Time constant of the pilot stage while the set pressure rises",
         NOT_ON_DATASHEET, ge=1.0e-3, le=10.0)

@@ -402,18 +402,54 @@ def delayed_commands(times: np.ndarray, commands: np.ndarray, delay: float,
     return out
 
 
+def varying_delay_commands(times: np.ndarray, commands: np.ndarray, delays: np.ndarray,
+                           before: float) -> np.ndarray:
+    """:func:`delayed_commands` with a delay of its own for each change of the command.
+
+    The change at ``times[k]`` (to ``commands[k]``, from ``commands[k - 1]`` or
+    ``before``) arrives ``delays[k]`` [s] later, and no later change arrives before an
+    earlier one (a change's arrival is the latest of its own and of those before it);
+    row ``k`` is the mean of the arrived signal over ``[times[k], times[k + 1]]``, the last
+    row repeating the last value.
+    """
+    times = np.asarray(times, dtype=np.float64)
+    commands = np.asarray(commands, dtype=np.float64)
+    if times.size < 2:
+        return commands.copy()
+    arrive = np.maximum.accumulate(times + np.asarray(delays, dtype=np.float64))
+    reach = float(np.max(delays)) + 1.0
+    knots = np.concatenate([[times[0] - reach], arrive, [max(arrive[-1], times[-1]) + reach]])
+    values = np.concatenate([[before], commands])  # on [knots[j], knots[j + 1]]
+    integral = np.concatenate([[0.0], np.cumsum(values * np.diff(knots))])
+    area = np.interp(times, knots, integral)
+    out = np.empty_like(commands)
+    out[:-1] = np.diff(area) / np.diff(times)
+    out[-1] = out[-2]
+    return out
+
+
 def regulator_commands(times: np.ndarray, commands: np.ndarray, regulator,
                        before: float) -> np.ndarray:
     """The set point a regulator acts on, per interval, from its recorded command signal:
     its set-point hysteresis and drift (:func:`pamsim.laws.regulator.set_point_play`, the
     band converted to volts through the set-point gain), then its dead time
-    (:func:`delayed_commands`). The commands themselves when both are off."""
-    from pamsim.laws.regulator import set_point_play
+    (:func:`delayed_commands`; with ``empty_dead_time_s``, each change delayed by
+    ``dead_time_s + empty_dead_time_s exp(-p / empty_pressure_bar)``, ``p`` the set
+    pressure held before it: :func:`varying_delay_commands`). The commands themselves
+    when all are off."""
+    from pamsim.laws.regulator import set_point_play, set_pressure
 
     commands = np.asarray(commands, dtype=np.float64)
     if regulator.hysteresis_bar > 0.0:
         half_width = 0.5 * regulator.hysteresis_bar / regulator.set_pressure_gain_bar_V
         commands = set_point_play(times, commands, half_width, regulator.drift_time_s, before)
+    if regulator.empty_dead_time_s > 0.0:
+        held = np.concatenate([[before], commands[:-1]])  # the set point before each change
+        set_bar = np.array([set_pressure(u, regulator.set_pressure_gain, regulator.dead_zone_V,
+                                         regulator.max_set_pressure) for u in held]) / BAR
+        delays = regulator.dead_time_s + regulator.empty_dead_time_s * np.exp(
+            -set_bar / regulator.empty_pressure_bar)
+        return varying_delay_commands(times, commands, delays, before)
     if regulator.dead_time_s > 0.0:
         commands = delayed_commands(times, commands, regulator.dead_time_s, before)
     return commands
