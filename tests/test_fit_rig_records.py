@@ -233,6 +233,38 @@ def test_shipped_example_records_are_reproducible_and_replay(tmp_path, capsys):
                  str(records / "rig_dmsp10_vppm_synthetic.csv"), "--columns-file",
                  str(examples / "columns.toml"), "--out", str(tmp_path / "replay")]) == 0
     assert "NRMSE stroke" in capsys.readouterr().out
+    # replay.csv holds SI values, and its column names say so
+    header = (tmp_path / "replay" / "replay.csv").read_text().splitlines()[0].split(",")
+    assert header == ["time_s", "measured_stroke_m", "simulated_stroke_m",
+                      "measured_pressure_Pa", "simulated_pressure_Pa"]
+
+
+def test_a_sensors_offset_and_gain_are_declared_in_the_column_map(tmp_path):
+    """A transducer that reads -0.29 bar at rest and 2 % high, declared in the map: the
+    record reads as the true pressure; an offset on a clock, or a gain of 0, is refused."""
+    true_bar = np.array([0.0, 1.0, 2.5, 4.0])
+    path = tmp_path / "offset.csv"
+    path.write_text("t,s,p\n" + "".join(f"{10 * i},{i},{1.02 * v - 0.29:.6f}\n"
+                                       for i, v in enumerate(true_bar)))
+    toml = tmp_path / "map.toml"
+    good = ('[columns]\ntime = { column = "t", unit = "ms" }\n'
+            'stroke = { column = "s", unit = "mm" }\n'
+            'pressure = { column = "p", unit = "bar", reference = "gauge", '
+            'offset = -0.29, gain = 1.02 }\n')
+    toml.write_text(good)
+    record = read_mapped_record(path, load_column_map(toml), rest_length=0.25,
+                                atmospheric_pressure=1e5)
+    np.testing.assert_allclose(record["pressure"], 1e5 + true_bar * 1e5, rtol=1e-6)
+    for bad, needle in (('time = { column = "t", unit = "ms", offset = 1.0 }',
+                         "a clock has no offset or gain"),
+                        ('pressure = { column = "p", unit = "bar", reference = "gauge", '
+                         'gain = 0 }', r"gain = 0 must be a number in \[0.001, 1000\]")):
+        lines = good.splitlines()
+        key = bad.split(" ")[0]
+        toml.write_text("\n".join(bad if line.startswith(key + " ") else line
+                                  for line in lines) + "\n")
+        with pytest.raises(ValueError, match=needle):
+            load_column_map(toml)
 
 
 def test_a_regulators_slew_rate_is_fitted_from_its_steps(steps, tmp_path):

@@ -156,8 +156,9 @@ def run_replay(args) -> int:
     for row, signal in enumerate(experiment.signals):
         measured, model = np.asarray(data[signal.name]), np.asarray(simulated[signal.name])
         scores[signal.column] = nrmse_pct(model, measured)
-        table[f"measured_{signal.column}"] = measured
-        table[f"simulated_{signal.column}"] = model
+        unit = SI_UNITS.get(signal.name, "")  # the values are SI, whatever the file's unit
+        table[f"measured_{signal.name}_{unit}"] = measured
+        table[f"simulated_{signal.name}_{unit}"] = model
         a = ax[row, 0]
         a.plot(data.time, signal.shown(measured), "k.", ms=2, label="measured")
         a.plot(data.time, signal.shown(model), "C0", lw=1.3, label="model")
@@ -190,6 +191,11 @@ def load_any_scenario(path):
 
 def _status_text(parameter) -> str:
     return "" if parameter.status == "ok" else f"  <- {parameter.status}"
+
+
+#: The SI unit of each signal replay.csv writes (pressures absolute).
+SI_UNITS = {"length": "m", "stroke": "m", "pressure": "Pa", "supply_pressure": "Pa",
+            "theta": "rad", "p_flexor": "Pa", "p_extensor": "Pa"}
 
 
 def run_fit_dynamic(args) -> int:

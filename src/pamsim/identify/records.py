@@ -17,6 +17,12 @@ small TOML file (``--columns-file map.toml``)::
     sample_period = { column = "dt", unit = "ms" }
     # atmospheric_pressure_bar = 1.013   (for gauge pressures; default the scenario's)
 
+A sensor that reads off its quantity by an offset or a gain is declared with it, in the
+column's unit: ``pressure = { column = "p", unit = "bar", reference = "gauge", offset =
+-0.29 }`` for a transducer that reads -0.29 bar at rest (``reading = gain x value +
+offset``; ``gain`` 1 and ``offset`` 0 by default), so that the atmospheric pressure is not
+misused to carry a sensor's offset.
+
 ============== ============================== =========================================
 signal         units                          meaning
 ============== ============================== =========================================
@@ -75,6 +81,8 @@ class MappedColumn:
     column: str
     unit: str
     reference: str | None = None
+    offset: float = 0.0   # the reading at a zero value, in the column's unit
+    gain: float = 1.0     # readings per unit of the value
 
     @property
     def factor(self) -> float:
@@ -112,7 +120,8 @@ class ColumnMap:
         return "command" in self.columns
 
 
-def _entry(signal: str, column: str, unit: str, reference: str | None, where: str) -> MappedColumn:
+def _entry(signal: str, column: str, unit: str, reference: str | None, where: str,
+           offset=0.0, gain=1.0) -> MappedColumn:
     if signal not in SIGNALS:
         raise ValueError(f"{where}: unknown signal {signal!r}; signals are "
                          + ", ".join(SIGNALS))
@@ -126,7 +135,15 @@ def _entry(signal: str, column: str, unit: str, reference: str | None, where: st
         raise ValueError(f"{where}: {signal}: reference {reference!r} must be gauge or absolute")
     if reference is not None and units is not PRESSURE_UNITS:
         raise ValueError(f"{where}: {signal}: only a pressure is gauge or absolute")
-    return MappedColumn(signal, column, unit, reference)
+    for name, value, low, high in (("offset", offset, -1e6, 1e6), ("gain", gain, 1e-3, 1e3)):
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not (
+                low <= value <= high):
+            raise ValueError(f"{where}: {signal}: {name} = {value!r} must be a number in "
+                             f"[{low:g}, {high:g}]" + (f" ({unit})" if name == "offset" else
+                                                       " (readings per unit of the value)"))
+    if signal in ("time", "sample_period") and (offset != 0.0 or gain != 1.0):
+        raise ValueError(f"{where}: {signal}: a clock has no offset or gain to declare")
+    return MappedColumn(signal, column, unit, reference, float(offset), float(gain))
 
 
 def parse_column_map(text: str, atmospheric_pressure: float | None = None) -> ColumnMap:
@@ -187,14 +204,15 @@ def load_column_map(path: str | Path) -> ColumnMap:
         at = f"{where}: columns.{signal}"
         if not isinstance(spec, dict) or not isinstance(spec.get("column"), str):
             raise ValueError(f"{at}: must be {{ column = \"name\", unit = \"...\" }}")
-        extra = sorted(set(spec) - {"column", "unit", "reference"})
+        extra = sorted(set(spec) - {"column", "unit", "reference", "offset", "gain"})
         if extra:
             raise ValueError(f"{at}: unknown key {', '.join(extra)} (keys: column, unit, "
-                             "reference)")
+                             "reference, offset, gain)")
         if "unit" not in spec:
             raise ValueError(f"{at}: needs its unit (one of {', '.join(SIGNALS.get(signal, {}))})")
         entries[signal] = _entry(signal, spec["column"], str(spec["unit"]),
-                                 spec.get("reference"), where)
+                                 spec.get("reference"), where, spec.get("offset", 0.0),
+                                 spec.get("gain", 1.0))
     return ColumnMap(entries, None if atmosphere is None else atmosphere * BAR, where)
 
 
@@ -238,6 +256,8 @@ def read_mapped_record(path: str | Path, mapping: ColumnMap, *, rest_length: flo
         if bad:
             problems.append(f"column {entry.column!r}: not a finite number at line"
                             f"{'s' if len(bad) > 1 else ''} {_line_list(bad, texts)}")
+        if entry.offset != 0.0 or entry.gain != 1.0:  # the sensor's reading -> the value
+            values = (values - entry.offset * entry.factor) / entry.gain
         if entry.reference == "gauge":
             values = values + atmosphere
         raw[signal] = values
