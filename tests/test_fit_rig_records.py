@@ -313,3 +313,39 @@ def test_the_added_dead_time_of_an_empty_regulator_is_fitted(tmp_path):
     result = fit_dynamic(RigScenario(rig=start), data, ("empty_dead_time",))
     fitted = result.parameters[0]
     assert fitted.value == pytest.approx(0.1, rel=0.1), fitted
+
+
+def test_readings_a_sensor_clips_are_left_out_of_the_fit(steps, tmp_path):
+    """A pressure transducer that reads 0.29 bar low and clips at 0 (so the start of each
+    rise from empty is not observed): declared in the map (offset, observed_above), the fit
+    of the pilot's time constants recovers them to 5 %, scored on the observed samples; read
+    as if every reading were the pressure, the fit is biased further."""
+    truth = dmsp10_vppm_rig()
+    t, u = steps
+    record = synthetic_rig_record(truth, t, u)
+    record["pressure"] = np.maximum(record["pressure"] - 0.29, 0.0)
+    path = write_record(tmp_path / "clipped.csv", record)
+    honest = tmp_path / "map.toml"
+    honest.write_text('[columns]\ncommand = { column = "voltage", unit = "V" }\n'
+                      'stroke = { column = "stroke", unit = "mm" }\n'
+                      'pressure = { column = "pressure", unit = "bar", reference = "gauge", '
+                      'offset = -0.29, observed_above = 0.0 }\n'
+                      'sample_period = { column = "dt", unit = "ms" }\n')
+    data = read_mapped_record(path, load_column_map(honest), rest_length=0.25,
+                              atmospheric_pressure=1e5)
+    hidden = ~data.observed_of("pressure")
+    assert hidden.any() and data.observed_of("stroke").all()
+    start = truth.model_copy(update={"regulator": truth.regulator.model_copy(update={
+        "fill_time_constant_s": 0.035, "exhaust_time_constant_s": 0.06})})
+    fit = fit_dynamic(RigScenario(rig=start), data, ("tau_fill", "tau_exhaust"))
+    values = {p.name: p.value for p in fit.parameters}
+    assert values["tau_fill"] == pytest.approx(0.05, rel=0.05), values
+    assert values["tau_exhaust"] == pytest.approx(0.09, rel=0.05), values
+    assert fit.n_points == int((~hidden).sum()) + len(t)  # pressure's observed + every stroke
+    naive = read_mapped_record(path, parse_column_map(RECORD_COLUMNS), rest_length=0.25,
+                               atmospheric_pressure=1e5)
+    biased = fit_dynamic(RigScenario(rig=start), naive, ("tau_fill", "tau_exhaust"))
+    error = {p.name: abs(p.value / {"tau_fill": 0.05, "tau_exhaust": 0.09}[p.name] - 1.0)
+             for p in biased.parameters}
+    assert max(error.values()) > max(abs(values["tau_fill"] / 0.05 - 1.0),
+                                     abs(values["tau_exhaust"] / 0.09 - 1.0))

@@ -389,15 +389,19 @@ def fit_dynamic(scenario, data, fit: Sequence[str] = DEFAULT_FIT, *,
     z_high = np.array([_to_z(p, s0, high) for p, s0, (_, high) in zip(parameters, starts, bounds)])
     fit_index = experiment.windows["fit"].index
     measured = {s.name: np.asarray(data[s.name])[fit_index] for s in experiment.signals}
+    kept = {s.name: data.observed_of(s.name)[fit_index] for s in experiment.signals}
     spans = {}
     for s in experiment.signals:
-        span = float(np.ptp(measured[s.name]))
+        if not kept[s.name].any():
+            raise ValueError(f"{data.kind} record {data.source}: column {s.column!r} has no "
+                             "observed reading in the fit window (observed_above)")
+        span = float(np.ptp(measured[s.name][kept[s.name]]))
         if not span > 0.0:
             raise ValueError(f"{data.kind} record {data.source}: column {s.column!r} is constant "
                              f"({measured[s.name][0]:g} throughout the fit window): nothing to "
                              "fit, and its NRMSE is undefined")
         spans[s.name] = span
-    n_points = sum(m.size for m in measured.values())
+    n_points = sum(int(k.sum()) for k in kept.values())
     if n_points <= len(parameters):
         raise ValueError(f"{n_points} measured values cannot determine {len(parameters)} "
                          "parameters")
@@ -410,9 +414,9 @@ def fit_dynamic(scenario, data, fit: Sequence[str] = DEFAULT_FIT, *,
     def simulated_at(z):
         return experiment.simulate(experiment.with_values(values_at(z)))
 
-    def residuals_of(simulated) -> np.ndarray:
-        return np.concatenate([(simulated[s.name] - measured[s.name]) / spans[s.name]
-                               for s in experiment.signals])
+    def residuals_of(simulated) -> np.ndarray:  # observed samples only
+        return np.concatenate([(simulated[s.name] - measured[s.name])[kept[s.name]]
+                               / spans[s.name] for s in experiment.signals])
 
     def residuals(z) -> np.ndarray:
         counters["evaluations"] += 1
@@ -438,7 +442,7 @@ def fit_dynamic(scenario, data, fit: Sequence[str] = DEFAULT_FIT, *,
     final_residuals = residuals_of(after)
     sigma, correlation, condition, null, s2 = _covariance(
         np.asarray(solution.jac), final_residuals,
-        [measured[s.name].size for s in experiment.signals])
+        [int(kept[s.name].sum()) for s in experiment.signals])
     quantile = float(student_t.ppf(0.975, max(n_points - len(parameters), 1)))
     fitted = []
     notes = list(experiment.notes)
@@ -489,8 +493,10 @@ def fit_dynamic(scenario, data, fit: Sequence[str] = DEFAULT_FIT, *,
         time=np.asarray(data.time)[fit_index],
         measured=measured, before={s.name: before[s.name] for s in experiment.signals},
         after={s.name: after[s.name] for s in experiment.signals},
-        nrmse_before={column[s]: nrmse_pct(before[s], measured[s]) for s in measured},
-        nrmse_after={column[s]: nrmse_pct(after[s], measured[s]) for s in measured},
+        nrmse_before={column[s]: nrmse_pct(before[s][kept[s]], measured[s][kept[s]])
+                      for s in measured},
+        nrmse_after={column[s]: nrmse_pct(after[s][kept[s]], measured[s][kept[s]])
+                     for s in measured},
         n_points=int(n_points), residual_std=math.sqrt(s2), correlation=correlation,
         condition_number=condition, success=bool(solution.success), message=str(solution.message),
         evaluations=counters["evaluations"], failed_evaluations=counters["failed"],
@@ -531,8 +537,9 @@ def _window_score(experiment: _Experiment, window: Window, simulated: dict, note
     for s in experiment.signals:
         values = np.asarray(experiment.data[s.name])[window.index]
         measured[s.name] = values
-        if np.ptp(values) > 0.0:
-            scores[s.column] = nrmse_pct(simulated[s.name], values)
+        kept = experiment.data.observed_of(s.name)[window.index]  # observed samples only
+        if kept.any() and np.ptp(values[kept]) > 0.0:
+            scores[s.column] = nrmse_pct(np.asarray(simulated[s.name])[kept], values[kept])
         else:
             scores[s.column] = None
             notes.append(f"column {s.column!r} is constant over the {window.name} window: its "

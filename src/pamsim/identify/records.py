@@ -21,7 +21,9 @@ A sensor that reads off its quantity by an offset or a gain is declared with it,
 column's unit: ``pressure = { column = "p", unit = "bar", reference = "gauge", offset =
 -0.29 }`` for a transducer that reads -0.29 bar at rest (``reading = gain x value +
 offset``; ``gain`` 1 and ``offset`` 0 by default), so that the atmospheric pressure is not
-misused to carry a sensor's offset.
+misused to carry a sensor's offset; and ``observed_above = 0.0`` declares that readings at or
+below it (as the column reads) are a clipped sensor's, not observations: fits and scores
+leave them out (:attr:`TimeSeries.observed <pamsim.identify.timeseries.TimeSeries>`).
 
 ============== ============================== =========================================
 signal         units                          meaning
@@ -83,6 +85,7 @@ class MappedColumn:
     reference: str | None = None
     offset: float = 0.0   # the reading at a zero value, in the column's unit
     gain: float = 1.0     # readings per unit of the value
+    observed_above: float | None = None  # readings at or below it are not observations
 
     @property
     def factor(self) -> float:
@@ -121,7 +124,7 @@ class ColumnMap:
 
 
 def _entry(signal: str, column: str, unit: str, reference: str | None, where: str,
-           offset=0.0, gain=1.0) -> MappedColumn:
+           offset=0.0, gain=1.0, observed_above=None) -> MappedColumn:
     if signal not in SIGNALS:
         raise ValueError(f"{where}: unknown signal {signal!r}; signals are "
                          + ", ".join(SIGNALS))
@@ -143,7 +146,17 @@ def _entry(signal: str, column: str, unit: str, reference: str | None, where: st
                                                        " (readings per unit of the value)"))
     if signal in ("time", "sample_period") and (offset != 0.0 or gain != 1.0):
         raise ValueError(f"{where}: {signal}: a clock has no offset or gain to declare")
-    return MappedColumn(signal, column, unit, reference, float(offset), float(gain))
+    if observed_above is not None:
+        if signal not in ("stroke", "length", "pressure", "supply_pressure"):
+            raise ValueError(f"{where}: {signal}: only a measured signal (stroke, length, "
+                             "pressure) has readings that are not observed")
+        if isinstance(observed_above, bool) or not isinstance(observed_above, (int, float)) \
+                or not abs(observed_above) <= 1e6:
+            raise ValueError(f"{where}: {signal}: observed_above = {observed_above!r} must be "
+                             f"a number ({unit}, as the column reads)")
+        observed_above = float(observed_above)
+    return MappedColumn(signal, column, unit, reference, float(offset), float(gain),
+                        observed_above)
 
 
 def parse_column_map(text: str, atmospheric_pressure: float | None = None) -> ColumnMap:
@@ -204,15 +217,16 @@ def load_column_map(path: str | Path) -> ColumnMap:
         at = f"{where}: columns.{signal}"
         if not isinstance(spec, dict) or not isinstance(spec.get("column"), str):
             raise ValueError(f"{at}: must be {{ column = \"name\", unit = \"...\" }}")
-        extra = sorted(set(spec) - {"column", "unit", "reference", "offset", "gain"})
+        extra = sorted(set(spec) - {"column", "unit", "reference", "offset", "gain",
+                                    "observed_above"})
         if extra:
             raise ValueError(f"{at}: unknown key {', '.join(extra)} (keys: column, unit, "
-                             "reference, offset, gain)")
+                             "reference, offset, gain, observed_above)")
         if "unit" not in spec:
             raise ValueError(f"{at}: needs its unit (one of {', '.join(SIGNALS.get(signal, {}))})")
         entries[signal] = _entry(signal, spec["column"], str(spec["unit"]),
                                  spec.get("reference"), where, spec.get("offset", 0.0),
-                                 spec.get("gain", 1.0))
+                                 spec.get("gain", 1.0), spec.get("observed_above"))
     return ColumnMap(entries, None if atmosphere is None else atmosphere * BAR, where)
 
 
@@ -249,13 +263,20 @@ def read_mapped_record(path: str | Path, mapping: ColumnMap, *, rest_length: flo
     if len(rows) < 3:
         raise ValueError(f"{where}: {len(rows)} data rows; a record needs at least 3")
     atmosphere = mapping.atmospheric_pressure or atmospheric_pressure
-    raw, problems = {}, []
+    raw, problems, observed = {}, [], {}
     for signal, entry in mapping.columns.items():
         values, bad, texts = _column_floats(rows, header.index(entry.column), entry.factor,
                                             lines)
         if bad:
             problems.append(f"column {entry.column!r}: not a finite number at line"
                             f"{'s' if len(bad) > 1 else ''} {_line_list(bad, texts)}")
+        if entry.observed_above is not None:  # compared as the column reads
+            mask = values > entry.observed_above * entry.factor
+            if mask.sum() < 3:
+                problems.append(f"column {entry.column!r}: fewer than 3 readings above "
+                                f"observed_above = {entry.observed_above:g} {entry.unit}")
+            mask.setflags(write=False)
+            observed[signal] = mask
         if entry.offset != 0.0 or entry.gain != 1.0:  # the sensor's reading -> the value
             values = (values - entry.offset * entry.factor) / entry.gain
         if entry.reference == "gauge":
@@ -294,4 +315,7 @@ def read_mapped_record(path: str | Path, mapping: ColumnMap, *, rest_length: flo
         record.columns["command"] = command_column
     for array in signals.values():
         array.setflags(write=False)
-    return TimeSeries("rig", record.time, signals, record.columns, record.lines, record.source)
+    if "length" in observed or "stroke" in observed:  # one sensor, two names
+        observed["length"] = observed["stroke"] = observed.get("stroke", observed.get("length"))
+    return TimeSeries("rig", record.time, signals, record.columns, record.lines, record.source,
+                      observed)

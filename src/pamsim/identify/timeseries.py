@@ -59,7 +59,7 @@ from __future__ import annotations
 
 import math
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -126,6 +126,10 @@ class TimeSeries:
         Line of the file of each sample (header = line 1).
     source : str
         The file.
+    observed : dict
+        For a signal whose sensor does not observe part of its range (readings clipped
+        at a limit), a boolean array: False where the sample is not an observation, which
+        fits and scores leave out. Absent: every sample is observed.
     """
 
     kind: str
@@ -134,6 +138,12 @@ class TimeSeries:
     columns: dict
     lines: np.ndarray
     source: str
+    observed: dict = field(default_factory=dict)
+
+    def observed_of(self, signal: str) -> np.ndarray:
+        """Which samples of ``signal`` are observations (all, unless declared otherwise)."""
+        mask = self.observed.get(signal)
+        return np.ones(self.time.size, dtype=bool) if mask is None else mask
 
     def __len__(self) -> int:
         return int(self.time.size)
