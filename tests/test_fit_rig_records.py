@@ -349,3 +349,34 @@ def test_readings_a_sensor_clips_are_left_out_of_the_fit(steps, tmp_path):
              for p in biased.parameters}
     assert max(error.values()) > max(abs(values["tau_fill"] / 0.05 - 1.0),
                                      abs(values["tau_exhaust"] / 0.09 - 1.0))
+
+
+def test_the_command_before_the_record_is_declared_in_the_column_map(tmp_path):
+    """A record that starts with the set point at 5 V, the regulator having rested at 0 V
+    before it (80 ms dead time): declared (command_before = 0.0), the truth replays the
+    record's first rise; undeclared, the model takes the regulator to have sat at 5 V."""
+    from pamsim.identify.experiments import experiment_for
+
+    truth = dmsp10_vppm_rig()
+    t = np.round(np.arange(0.0, 1.0, 0.01), 9)
+    u = np.full(t.size, 5.0)
+    path = write_record(tmp_path / "first.csv", synthetic_rig_record(truth, t, u))
+    text = ('[columns]\ncommand = { column = "voltage", unit = "V" }\n'
+            'stroke = { column = "stroke", unit = "mm" }\n'
+            'pressure = { column = "pressure", unit = "bar", reference = "gauge" }\n'
+            'sample_period = { column = "dt", unit = "ms" }\n')
+    errors = {}
+    for declared in (True, False):
+        toml = tmp_path / f"map{declared}.toml"
+        toml.write_text(text + ("command_before = 0.0\n" if declared else ""))
+        mapping = load_column_map(toml)
+        assert mapping.command_before == (0.0 if declared else None)
+        data = read_mapped_record(path, mapping, rest_length=0.25, atmospheric_pressure=1e5)
+        simulated = experiment_for(RigScenario(rig=truth), data).simulate(RigScenario(rig=truth))
+        early = t < 0.3
+        errors[declared] = float(np.max(np.abs(simulated["pressure"] - data["pressure"])[early]))
+    assert errors[True] < 0.05e5 < errors[False]  # within the noise; off by bars
+    toml.write_text('[columns]\ntime = { column = "t", unit = "s" }\n'
+                    'stroke = { column = "s", unit = "mm" }\ncommand_before = 0.0\n')
+    with pytest.raises(ValueError, match="command_before is given, but no command column"):
+        load_column_map(toml)

@@ -404,8 +404,9 @@ class RigExperiment(_Experiment):
             span = self.windows[window]
             commands = self.commands
             if rig.regulator is not None:  # over the whole record, then the window's part
+                before = self.data.command_before  # held before the record; else its first
                 commands = regulator_commands(self.data.time, commands, rig.regulator,
-                                              float(commands[0]))
+                                              float(commands[0]) if before is None else before)
             result = simulate_rig(rig, times=self.data.time[span.index],
                                   commands=commands[span.index], supply=self.supply,
                                   initial_state=self.start_state(rig, span), delay_applied=True)

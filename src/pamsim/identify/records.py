@@ -16,6 +16,7 @@ small TOML file (``--columns-file map.toml``)::
     pressure = { column = "pressure", unit = "bar", reference = "gauge" }
     sample_period = { column = "dt", unit = "ms" }
     # atmospheric_pressure_bar = 1.013   (for gauge pressures; default the scenario's)
+    # command_before = 0.0   (the command held before the record starts; default its first)
 
 A sensor that reads off its quantity by an offset or a gain is declared with it, in the
 column's unit: ``pressure = { column = "p", unit = "bar", reference = "gauge", offset =
@@ -100,6 +101,7 @@ class ColumnMap:
     columns: dict
     atmospheric_pressure: float | None = None  # Pa, for gauge pressures
     source: str = "--columns"
+    command_before: float | None = None  # the command held before the record starts
 
     def __post_init__(self):
         where = self.source
@@ -207,6 +209,11 @@ def load_column_map(path: str | Path) -> ColumnMap:
     unknown = sorted(set(data) - {"columns"})
     if unknown:
         raise ValueError(f"{where}: unknown key {', '.join(unknown)}; the file holds [columns]")
+    command_before = table.pop("command_before", None)
+    if command_before is not None and (isinstance(command_before, bool) or not isinstance(
+            command_before, (int, float)) or not abs(command_before) <= 1e3):
+        raise ValueError(f"{where}: columns.command_before = {command_before!r}: give the "
+                         "command held before the record starts, in the command's unit")
     atmosphere = table.pop("atmospheric_pressure_bar", None)
     if atmosphere is not None and not (isinstance(atmosphere, (int, float))
                                        and 0.5 <= atmosphere <= 1.2):
@@ -227,7 +234,10 @@ def load_column_map(path: str | Path) -> ColumnMap:
         entries[signal] = _entry(signal, spec["column"], str(spec["unit"]),
                                  spec.get("reference"), where, spec.get("offset", 0.0),
                                  spec.get("gain", 1.0), spec.get("observed_above"))
-    return ColumnMap(entries, None if atmosphere is None else atmosphere * BAR, where)
+    if command_before is not None and "command" not in entries:
+        raise ValueError(f"{where}: columns.command_before is given, but no command column")
+    return ColumnMap(entries, None if atmosphere is None else atmosphere * BAR, where,
+                     None if command_before is None else float(command_before))
 
 
 def read_mapped_record(path: str | Path, mapping: ColumnMap, *, rest_length: float,
@@ -318,4 +328,4 @@ def read_mapped_record(path: str | Path, mapping: ColumnMap, *, rest_length: flo
     if "length" in observed or "stroke" in observed:  # one sensor, two names
         observed["length"] = observed["stroke"] = observed.get("stroke", observed.get("length"))
     return TimeSeries("rig", record.time, signals, record.columns, record.lines, record.source,
-                      observed)
+                      observed, mapping.command_before)

@@ -130,6 +130,9 @@ class TimeSeries:
         For a signal whose sensor does not observe part of its range (readings clipped
         at a limit), a boolean array: False where the sample is not an observation, which
         fits and scores leave out. Absent: every sample is observed.
+    command_before : float or None
+        The command held before the record starts (what a regulator's dead time brings
+        into its first samples); None: the first sample's command, as if at rest on it.
     """
 
     kind: str
@@ -139,6 +142,7 @@ class TimeSeries:
     lines: np.ndarray
     source: str
     observed: dict = field(default_factory=dict)
+    command_before: float | None = None
 
     def observed_of(self, signal: str) -> np.ndarray:
         """Which samples of ``signal`` are observations (all, unless declared otherwise)."""
