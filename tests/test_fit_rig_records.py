@@ -380,3 +380,15 @@ def test_the_command_before_the_record_is_declared_in_the_column_map(tmp_path):
                     'stroke = { column = "s", unit = "mm" }\ncommand_before = 0.0\n')
     with pytest.raises(ValueError, match="command_before is given, but no command column"):
         load_column_map(toml)
+
+
+def test_a_saturating_load_is_fitted(steps, tmp_path):
+    """A load that rises over the first millimetres of stroke and levels off (60 N over
+    4 mm on top of the truth's): fitted from 40 % off, recovered to 10 %."""
+    truth = dmsp10_vppm_rig(saturating_force_N=60.0, saturation_stroke_mm=4.0)
+    data = record_of(truth, steps, tmp_path / "saturating.csv")
+    start = truth.model_copy(update={"saturating_force_N": 36.0, "saturation_stroke_mm": 5.6})
+    result = fit_dynamic(RigScenario(rig=start), data, ("saturating_force", "saturation_stroke"))
+    values = {p.name: p.value for p in result.parameters}
+    assert values["saturating_force"] == pytest.approx(60.0, rel=0.1), values
+    assert values["saturation_stroke"] == pytest.approx(4.0, rel=0.1), values

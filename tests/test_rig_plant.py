@@ -155,3 +155,34 @@ def test_rig_parameters_are_checked():
         RigParams(stop_stroke_mm=100.0)
     with pytest.raises(ValueError, match="one value per time"):
         simulate_rig(RigParams(), times=[0.0, 0.1], commands=[1.0])
+
+
+def test_load_law_hand_values():
+    from pamsim.laws.load import load_force
+
+    assert load_force(0.01, 20.0, 5.0, 1000.0, 0.0, 0.005) == pytest.approx(35.0)
+    # F_sat (1 - 1/e) one saturation stroke in, and levelled off far beyond it
+    assert load_force(0.005, 0.0, 0.0, 0.0, 40.0, 0.005) == pytest.approx(40.0 * (1 - math.exp(-1)))
+    assert load_force(0.5, 0.0, 0.0, 0.0, 40.0, 0.005) == pytest.approx(40.0)
+    assert load_force(0.0, 20.0, 0.0, 0.0, 40.0, 0.005) == pytest.approx(20.0)
+
+
+def test_a_saturating_load_is_balanced_at_rest_and_off_by_default():
+    """At rest at a pressure the muscle's static force equals the saturating load at the
+    stroke it settles at; with the saturating spring's force 0 the rig is the plain one."""
+    from pamsim.plants import rig as plant
+    from pamsim.run.rig import rest_state
+
+    rig = RigParams(load_kg=2.0, saturating_force_N=60.0, saturation_stroke_mm=4.0,
+                    stop=False, start_gauge_pressure_bar=3.0)
+    x = rest_state(rig)
+    p = plant.pack(rig)
+    stroke = x[plant.EPS] * rig.muscle.rest_length
+    assert plant.force(x, p) == pytest.approx(rig.load_force(stroke), rel=1e-9)
+    assert rig.load_force(stroke) == pytest.approx(
+        2.0 * 9.81 + 60.0 * (1.0 - math.exp(-stroke / 4e-3)), rel=1e-12)
+    plain = RigParams(load_kg=2.0, stop=False, start_gauge_pressure_bar=3.0)
+    off = RigParams(load_kg=2.0, stop=False, start_gauge_pressure_bar=3.0,
+                    saturation_stroke_mm=9.0)
+    np.testing.assert_array_equal(simulate_rig(off, samples=51).states,
+                                  simulate_rig(plain, samples=51).states)

@@ -86,6 +86,10 @@ FIT_PARAMETERS = {
     "mass": FitParameter("mass", "rig", "load_kg", "M", experiments=_RIG),
     "preload": FitParameter("preload", "rig", "preload_N", "F_pre", "linear", 10.0, _RIG),
     "spring": FitParameter("spring", "rig", "spring_rate_N_mm", "K", "linear", 1.0, _RIG),
+    "saturating_force": FitParameter("saturating_force", "rig", "saturating_force_N", "F_sat",
+                                     experiments=_RIG),
+    "saturation_stroke": FitParameter("saturation_stroke", "rig", "saturation_stroke_mm",
+                                      "s_sat", experiments=_RIG),
     "dead_volume": FitParameter("dead_volume", "rig", "dead_volume_cm3", "V_dead", "linear",
                                 10.0, _RIG),
     # the pressure regulator

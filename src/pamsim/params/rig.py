@@ -218,8 +218,10 @@ class RigParams(Params):
     """One test of the single-muscle rig: muscle, load, stop, supply, valve, start.
 
     The load pulls the muscle towards its rest length with
-    ``F_load = M g + F_pre + K s`` at stroke ``s`` (mass ``load_kg``, preload
-    ``preload_N``, spring rate ``spring_rate_N_mm``); the mass moves with the
+    ``F_load = M g + F_pre + K s + F_sat (1 - exp(-s / s_sat))`` at stroke ``s`` (mass
+    ``load_kg``, preload ``preload_N``, spring rate ``spring_rate_N_mm``, a saturating
+    spring ``saturating_force_N`` over ``saturation_stroke_mm``, off by default;
+    :mod:`pamsim.laws.load`); the mass moves with the
     muscle's end. With ``stop = true`` a stop holds the load at
     ``stop_stroke_mm``: the muscle cannot lengthen past it, the load rests there
     while the muscle's force does not exceed the load, lifts off when it does, and
@@ -270,6 +272,15 @@ class RigParams(Params):
         0.0, "N/mm", "Rate K of a linear spring pulling the muscle towards its rest length, "
         "zero force at the rest length (F = K stroke)", "not in the paper (none)",
         si="spring_rate", si_unit="N/m", ge=0.0, le=1.0e4)
+    saturating_force_N: float = quantity(
+        0.0, "N", "Force F_sat at which a saturating spring levels off: F_sat (1 - exp(-stroke "
+        "/ saturation_stroke_mm)) pulls the muscle towards its rest length (0: none)",
+        "not in the paper (none); a load a record implies that rises over the first "
+        "millimetres of stroke and levels off: fit it (pamsim fit-dynamic)", ge=0.0, le=1.0e5)
+    saturation_stroke_mm: float = si_quantity(
+        5.0, "mm", "Stroke s_sat over which the saturating spring takes up its force (1 - 1/e "
+        "of it)", "not in the paper; fit it with saturating_force_N", si="saturation_stroke",
+        si_unit="m", gt=0.0, le=1.0e3)
     stop: bool = quantity(True, "-", "Whether a stop holds the load at stop_stroke_mm",
                           "paper Section III: the load rests on a stop at the rest length")
     stop_stroke_mm: float = quantity(
@@ -301,6 +312,11 @@ class RigParams(Params):
         return self.spring_rate_N_mm / MM
 
     @property
+    def saturation_stroke(self) -> float:
+        """s_sat [m]."""
+        return self.saturation_stroke_mm * MM
+
+    @property
     def dead_volume(self) -> float:
         """Dead volume [m^3]."""
         return self.dead_volume_cm3 * 1.0e-6
@@ -321,8 +337,12 @@ class RigParams(Params):
         return 0.0 if self.start_gauge_pressure_bar is None else self.start_gauge_pressure_bar * BAR
 
     def load_force(self, stroke: float) -> float:
-        """Force pulling the muscle towards its rest length at ``stroke`` [m], at rest [N]."""
-        return self.load_kg * self.gravity_m_s2 + self.preload_N + self.spring_rate * stroke
+        """Force pulling the muscle towards its rest length at ``stroke`` [m], at rest [N]
+        (:func:`pamsim.laws.load.load_force`)."""
+        from pamsim.laws.load import load_force
+
+        return load_force(stroke, self.load_kg * self.gravity_m_s2, self.preload_N,
+                          self.spring_rate, self.saturating_force_N, self.saturation_stroke)
 
     @model_validator(mode="after")
     def _iso6358_ratios(self) -> RigParams:

@@ -58,6 +58,7 @@ from pamsim.laws.chamber import pressure_rate
 from pamsim.laws.creep import creep_rate
 from pamsim.laws.flow import flow_constants, orifice_mass_flow_from_constants
 from pamsim.laws.iso6358 import iso6358_mass_flow
+from pamsim.laws.load import load_force as rig_load_force
 from pamsim.laws.maxwell_slip import clamp_element, element_parameters, element_rate
 from pamsim.laws.muscle import dynamic_force_from_static
 from pamsim.laws.regulator import pilot_rate, regulator_mass_flow, set_pressure, slew_limited
@@ -137,6 +138,8 @@ P_SUPPLY, P_ATM, TEMPERATURE, GAS_CONSTANT, GAMMA, POLYTROPIC, LAMINAR_RATIO = L
 (MASS, PRELOAD, SPRING_RATE, DEAD_VOLUME, GRAVITY, HAS_STOP, STOP) = LAYOUT.get(
     "rig.load_kg", "rig.preload_N", "rig.spring_rate", "rig.dead_volume", "rig.gravity_m_s2",
     "rig.has_stop", "rig.stop_contraction")
+SATURATING_FORCE, SATURATION_STROKE = LAYOUT.get("rig.saturating_force_N",
+                                                 "rig.saturation_stroke")
 (GAIN, DEAD_ZONE, MAX_SET, FILL_TAU, EXHAUST_TAU, RISE_RATE, FALL_RATE, FILL_C, EXHAUST_C,
  REG_CRITICAL, MAIN_TAU, REGULATED) = LAYOUT.get(
     "regulator.set_pressure_gain", "regulator.dead_zone_V", "regulator.max_set_pressure",
@@ -241,9 +244,10 @@ def mass_flow(x, u, p):
 
 @njit(cache=True, error_model="numpy")
 def load_force(eps, p):
-    """Force of the load pulling the muscle towards its rest length [N]."""
-    return (p[MASS] * p[GRAVITY] + p[PRELOAD]
-            + p[SPRING_RATE] * p[BASE + REST_LENGTH] * eps)
+    """Force of the load pulling the muscle towards its rest length [N]
+    (:func:`pamsim.laws.load.load_force` at the stroke of ``eps``)."""
+    return rig_load_force(p[BASE + REST_LENGTH] * eps, p[MASS] * p[GRAVITY], p[PRELOAD],
+                          p[SPRING_RATE], p[SATURATING_FORCE], p[SATURATION_STROKE])
 
 
 @njit(cache=True, error_model="numpy")
