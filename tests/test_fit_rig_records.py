@@ -392,3 +392,37 @@ def test_a_saturating_load_is_fitted(steps, tmp_path):
     values = {p.name: p.value for p in result.parameters}
     assert values["saturating_force"] == pytest.approx(60.0, rel=0.1), values
     assert values["saturation_stroke"] == pytest.approx(4.0, rel=0.1), values
+
+
+def test_the_shipped_record_with_every_feature_replays_its_truth(tmp_path):
+    """examples/data/rig_dmsp10_vppm_features_synthetic.csv is what the example script
+    writes; read through its column map (offset, clipping, command before), its truth
+    replays it within its noise, and the rig without those features does not."""
+    from pathlib import Path
+
+    from pamsim.identify.experiments import experiment_for
+
+    root = Path(__file__).resolve().parents[1] / "examples"
+    features = dict(saturating_force_N=40.0, saturation_stroke_mm=4.0,
+                    regulator={"rise_rate_bar_s": 6.0, "fall_rate_bar_s": 4.0,
+                               "empty_dead_time_s": 0.1, "hysteresis_bar": 0.06,
+                               "drift_time_s": 3.0})
+    t, u = step_commands(6.0, seed=7)
+    again = write_record(tmp_path / "features.csv", synthetic_rig_record(
+        dmsp10_vppm_rig(**features), t, u, seed=3, pressure_offset_bar=-0.29,
+        pressure_clipped_at_bar=0.0))
+    shipped = root / "data" / "rig_dmsp10_vppm_features_synthetic.csv"
+    strip = [line for line in again.read_text().splitlines() if not line.startswith("#")]
+    assert strip == [line for line in shipped.read_text().splitlines()
+                     if not line.startswith("#")]
+    data = read_mapped_record(shipped, load_column_map(root / "rig" / "columns_features.toml"),
+                              rest_length=0.25, atmospheric_pressure=1e5)
+    assert (~data.observed_of("pressure")).sum() > 10  # the clipped readings
+    errors = {}
+    for name, rig in (("truth", dmsp10_vppm_rig(**features)), ("plain", dmsp10_vppm_rig())):
+        simulated = experiment_for(RigScenario(rig=rig), data).simulate(RigScenario(rig=rig))
+        seen = data.observed_of("pressure")
+        errors[name] = max(
+            100 * np.sqrt(np.mean((simulated[s] - data[s])[seen] ** 2)) / np.ptp(data[s][seen])
+            for s in ("stroke", "pressure"))
+    assert errors["truth"] < 1.0 < 3.0 < errors["plain"], errors

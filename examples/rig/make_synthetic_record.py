@@ -31,3 +31,21 @@ for name, steps, noise in (("synthetic", 3, 1), ("validation_synthetic", 5, 2)):
     record = synthetic_rig_record(dmsp10_vppm_rig(), times, commands, seed=noise)
     print(write_record(data / f"rig_dmsp10_vppm_{name}.csv", record,
                        COMMENT.format(steps=steps, noise=noise)))
+
+# A third record carrying every feature a real record of this kind shows (read it with
+# examples/rig/columns_features.toml): a slew-rate-limited regulator, a longer dead time
+# from empty, a set-point band that drifts back, a load that levels off with stroke, and a
+# pressure transducer that reads 0.29 bar low and clips at 0.
+FEATURES = dict(saturating_force_N=40.0, saturation_stroke_mm=4.0,
+                regulator={"rise_rate_bar_s": 6.0, "fall_rate_bar_s": 4.0,
+                           "empty_dead_time_s": 0.1, "hysteresis_bar": 0.06,
+                           "drift_time_s": 3.0})
+times, commands = step_commands(6.0, seed=7)
+record = synthetic_rig_record(dmsp10_vppm_rig(**FEATURES), times, commands, seed=3,
+                              pressure_offset_bar=-0.29, pressure_clipped_at_bar=0.0)
+print(write_record(data / "rig_dmsp10_vppm_features_synthetic.csv", record, (
+    "SYNTHETIC record made by pamsim (examples/rig/make_synthetic_record.py), not measured.\n"
+    "The DMSP-10-250 on a VPPM-class regulator of rig_dmsp10_vppm_synthetic.csv, with: rise\n"
+    "and fall rates 6 and 4 bar/s, 100 ms more dead time from empty (over 0.5 bar), a set-point\n"
+    "band of 0.06 bar drifting back in 3 s, a load levelling off at 40 N more over 4 mm; the\n"
+    "pressure reads 0.29 bar low and clips at 0. Seeds 7 (steps) and 3 (noise).")))

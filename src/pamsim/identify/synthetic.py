@@ -83,9 +83,14 @@ def dmsp10_vppm_rig(**changes) -> RigParams:
 
 def synthetic_rig_record(rig: RigParams, times: np.ndarray, commands: np.ndarray, *,
                          stroke_noise_mm: float = 0.05, pressure_noise_bar: float = 0.01,
-                         seed: int = 1) -> dict[str, np.ndarray]:
+                         seed: int = 1, pressure_offset_bar: float = 0.0,
+                         pressure_clipped_at_bar: float | None = None) -> dict[str, np.ndarray]:
     """The record a logger would write: ``dt`` [ms], ``voltage`` [V], ``stroke`` [mm],
-    ``pressure`` [bar gauge], noisy (seeded), from the rig at rest at atmospheric pressure."""
+    ``pressure`` [bar gauge], noisy (seeded), from the rig at rest at atmospheric pressure.
+
+    ``pressure_offset_bar`` is added to the pressure readings (a transducer that reads off
+    at rest), and readings below ``pressure_clipped_at_bar`` read as it (a sensor that
+    cannot show them)."""
     from pamsim.run.rig import simulate_rig
 
     run = simulate_rig(rig, times=times, commands=commands, command_before=0.0)
@@ -94,7 +99,12 @@ def synthetic_rig_record(rig: RigParams, times: np.ndarray, commands: np.ndarray
     dt = np.concatenate([[0.0], np.diff(times)]) * 1e3
     return {"dt": dt, "voltage": np.asarray(commands, dtype=float),
             "stroke": 1e3 * run.stroke + rng.normal(0.0, stroke_noise_mm, times.size),
-            "pressure": gauge + rng.normal(0.0, pressure_noise_bar, times.size)}
+            "pressure": _clipped(gauge + rng.normal(0.0, pressure_noise_bar, times.size)
+                                 + pressure_offset_bar, pressure_clipped_at_bar)}
+
+
+def _clipped(values: np.ndarray, low: float | None) -> np.ndarray:
+    return values if low is None else np.maximum(values, low)
 
 
 def write_record(path: str | Path, record: dict[str, np.ndarray], comment: str = "") -> Path:
