@@ -426,3 +426,28 @@ def test_the_shipped_record_with_every_feature_replays_its_truth(tmp_path):
             100 * np.sqrt(np.mean((simulated[s] - data[s])[seen] ** 2)) / np.ptp(data[s][seen])
             for s in ("stroke", "pressure"))
     assert errors["truth"] < 1.0 < 3.0 < errors["plain"], errors
+
+
+def test_several_starts_are_seeded_reported_and_keep_the_best(steps, tmp_path):
+    """Three starts (the scenario's values and two drawn, seeded): the kept fit has the
+    lowest cost of them, every start is in the JSON, and the same seed draws the same
+    starts; one start is the single fit of before."""
+    truth = dmsp10_vppm_rig()
+    data = record_of(truth, steps, tmp_path / "starts.csv")
+    start = RigScenario(rig=start_rig())
+    names = ("tau_fill", "tau_exhaust", "dead_zone")
+    many = fit_dynamic(start, data, names, fit_window=(0.0, 3.0), score_window=(3.0, 6.0),
+                       n_starts=3, seed=4)
+    report = many.to_json_dict()["starts"]
+    assert len(report) == 3 and report[0]["kept"] and not any(r["kept"] for r in report[1:])
+    assert report[0]["cost"] == min(r["cost"] for r in report)
+    assert any(r["start"] == {p.name: p.start for p in many.parameters} for r in report)
+    assert "score_nrmse_pct" in report[1]
+    again = fit_dynamic(start, data, names, fit_window=(0.0, 3.0), score_window=(3.0, 6.0),
+                        n_starts=3, seed=4).to_json_dict()["starts"]
+    assert [r["start"] for r in again] == [r["start"] for r in report]
+    one = fit_dynamic(start, data, names, fit_window=(0.0, 3.0), score_window=(3.0, 6.0))
+    assert len(one.to_json_dict()["starts"]) == 1
+    with pytest.raises(ValueError, match=r"n_starts = 0: give a whole number of starts in "
+                                         r"\[1, 50\]"):
+        fit_dynamic(start, data, names, n_starts=0)

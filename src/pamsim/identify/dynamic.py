@@ -95,6 +95,10 @@ from pamsim.identify.uncertainty import (
 )
 from pamsim.params import BAR
 
+#: Most local fits one call runs (``n_starts``).
+MAX_STARTS = 50
+#: Points of score-window NRMSE by which the best two starts may differ before a note says so.
+START_DISAGREEMENT_PCT = 1.0
 #: Relative finite-difference step in log-parameter space (0.1 % of each value).
 DIFF_STEP = 1e-3
 #: Residual of every sample when a trial simulation fails (a normalised error of 10 = 1000 %).
@@ -336,7 +340,8 @@ def _search_bounds(experiment: _Experiment, parameter: FitParameter, start: floa
 def fit_dynamic(scenario, data, fit: Sequence[str] = DEFAULT_FIT, *,
                 scenario_source: str = "", max_evaluations: int = MAX_EVALUATIONS,
                 fit_window: tuple[float, float] | None = None,
-                score_window: tuple[float, float] | None = None) -> DynamicFit:
+                score_window: tuple[float, float] | None = None, n_starts: int = 1,
+                seed: int = 0) -> DynamicFit:
     """Fit parameters of a scenario (:data:`FIT_PARAMETERS`) to a measured record.
 
     Parameters
@@ -355,6 +360,14 @@ def fit_dynamic(scenario, data, fit: Sequence[str] = DEFAULT_FIT, *,
     fit_window, score_window : (float, float), optional
         Rig records: the spans [s] to fit and to score (see :class:`RigExperiment`);
         by default the whole record is fitted, and nothing else scored.
+    n_starts : int
+        Local fits to run: from the scenario's values, and ``n_starts - 1`` more from values
+        drawn (seeded by ``seed``) within a factor e of them (a scale; an offset within one
+        ``scale`` of it), inside the fields' bounds; the best fit is kept, every start is
+        reported (``starts`` in the JSON), and a note says when the best two predict the
+        score window differently by more than :data:`START_DISAGREEMENT_PCT` points.
+    seed : int
+        Seed of the drawn starts.
 
     Returns
     -------
@@ -431,10 +444,22 @@ def fit_dynamic(scenario, data, fit: Sequence[str] = DEFAULT_FIT, *,
 
     z0 = np.zeros(len(parameters))
     before = simulated_at(z0)  # raises if the start values fail: the user must know
-    with np.errstate(over="ignore", invalid="ignore"):
-        solution = least_squares(residuals, z0, bounds=(z_low, z_high), method="trf",
-                                 diff_step=DIFF_STEP, x_scale=1.0, ftol=1e-10, xtol=1e-10,
-                                 gtol=1e-10, max_nfev=max_evaluations)
+    if isinstance(n_starts, bool) or not (isinstance(n_starts, int)
+                                          and 1 <= n_starts <= MAX_STARTS):
+        raise ValueError(f"n_starts = {n_starts!r}: give a whole number of starts in [1, "
+                         f"{MAX_STARTS}]")
+    rng = np.random.default_rng(seed)
+    tried = []
+    for k in range(n_starts):
+        z_start = z0 if k == 0 else np.clip(rng.uniform(-1.0, 1.0, len(parameters)),
+                                             z_low, z_high)
+        with np.errstate(over="ignore", invalid="ignore"):
+            attempt = least_squares(residuals, z_start, bounds=(z_low, z_high), method="trf",
+                                    diff_step=DIFF_STEP, x_scale=1.0, ftol=1e-10, xtol=1e-10,
+                                    gtol=1e-10, max_nfev=max_evaluations)
+        tried.append((float(attempt.cost), k, z_start, attempt))
+    tried.sort(key=lambda item: item[0])
+    solution = tried[0][3]
     z = np.clip(solution.x, z_low, z_high)
     fitted_values = values_at(z)
     fitted_scenario = experiment.with_values(fitted_values)
@@ -487,6 +512,25 @@ def fit_dynamic(scenario, data, fit: Sequence[str] = DEFAULT_FIT, *,
     for name, window in experiment.windows.items():
         simulated = after if name == "fit" else experiment.simulate(fitted_scenario, name)
         windows[name] = _window_score(experiment, window, simulated, notes)
+    report = []
+    for rank, (cost, k, z_start, attempt) in enumerate(tried):
+        entry = {"start": values_at(z_start),
+                 "fitted": values_at(np.clip(attempt.x, z_low, z_high)),
+                 "cost": cost, "evaluations": int(attempt.nfev), "kept": rank == 0}
+        if rank == 1 and "score" in experiment.windows:  # does the runner-up predict alike?
+            second = experiment.with_values(entry["fitted"])
+            other = _window_score(experiment, experiment.windows["score"],
+                                  experiment.simulate(second, "score"), [])
+            entry["score_nrmse_pct"] = dict(other.nrmse_pct)
+            gaps = [abs(a - b) for a, b in zip(other.nrmse_pct.values(),
+                                               windows["score"].nrmse_pct.values())
+                    if a is not None and b is not None]
+            if gaps and max(gaps) > START_DISAGREEMENT_PCT:
+                notes.append(f"the best and the second-best of {n_starts} starts predict the score "
+                             f"window differently, by {max(gaps):.2g} points of NRMSE: the "
+                             "optimum depends on where the fit starts; look at the starts in "
+                             "the JSON, and fit fewer parameters or a richer record")
+        report.append(entry)
     return DynamicFit(
         kind=experiment.kind, parameters=tuple(fitted), start_scenario=scenario,
         fitted_scenario=fitted_scenario, signals=experiment.signals,
@@ -501,7 +545,8 @@ def fit_dynamic(scenario, data, fit: Sequence[str] = DEFAULT_FIT, *,
         condition_number=condition, success=bool(solution.success), message=str(solution.message),
         evaluations=counters["evaluations"], failed_evaluations=counters["failed"],
         notes=tuple(notes), data_source=data.source, scenario_source=scenario_source,
-        extra=_extra(experiment, data), inputs=experiment.inputs(), windows=windows,
+        extra={**_extra(experiment, data), "starts": report, "seed": int(seed)},
+        inputs=experiment.inputs(), windows=windows,
         record_time=np.asarray(data.time),
         record={s.name: np.asarray(data[s.name]) for s in experiment.signals})
 

@@ -72,6 +72,12 @@ def add_fit_dynamic_parser(subparsers) -> None:
     parser.add_argument("--score-window", metavar="START:END",
                         help="rig: a span to predict and score after the fit [s], e.g. 3:end, "
                              "run from the record's state at START")
+    parser.add_argument("--starts", type=int, default=1, metavar="N",
+                        help="local fits to run: from the scenario's values and N - 1 more "
+                             "from values drawn within a factor e of them (seeded); the best "
+                             "is kept and every start is reported (default 1)")
+    parser.add_argument("--seed", type=int, default=0, metavar="S",
+                        help="seed of the drawn starts (default 0)")
     parser.set_defaults(func=run_fit_dynamic)
 
 
@@ -220,7 +226,8 @@ def run_fit_dynamic(args) -> int:
     kind = "rig" if isinstance(scenario, RigScenario) else "knee"
     data = read_record(args, scenario, kind)
     result = fit_dynamic(scenario, data, names, scenario_source=str(args.scenario),
-                         fit_window=fit_window, score_window=score_window)
+                         fit_window=fit_window, score_window=score_window,
+                         n_starts=args.starts, seed=args.seed)
     document = result.to_json_dict()
     if kind == "rig":
         document["paper_nrmse_pct"] = PAPER_NRMSE_PCT
