@@ -26,7 +26,7 @@ def lift(tmp_path_factory):
     folder = tmp_path_factory.mktemp("extension")
     files = page_files()
     assert set(files) == {"toy_plant.py", "toy_controller.py", "run_lift.py", "knee_p.py",
-                          "knee_p.toml"}
+                          "knee_p.toml", "lift.toml"}
     for name, code in files.items():
         (folder / name).write_text(code, encoding="utf-8")
     sys.path.insert(0, str(folder))
@@ -36,7 +36,7 @@ def lift(tmp_path_factory):
         yield folder, namespace
     finally:
         sys.path.remove(str(folder))
-        for name in ("toy_plant", "toy_controller", "knee_p"):
+        for name in ("toy_plant", "toy_controller", "knee_p", "twin_lift", "twin_pd"):
             sys.modules.pop(name, None)
 
 
@@ -265,3 +265,297 @@ def test_the_page_offers_a_scenarios_own_controller_with_its_fields(lift):
     kind.value = "pid"  # and back: what was set for it is kept
     kind.value = "knee_p:KneePParams"
     assert doc.get_model_by_name("input:controller.kp_per_rad").value == 2.0
+
+
+# --- a plant of your own named in a scenario file (the page's lift.toml) ---
+
+
+def test_a_plant_scenario_runs_as_simulate_runs_its_plant(lift, capsys):
+    """``pamsim check`` and ``pamsim run`` on the page's lift.toml: the run is simulate's
+    with the page's classes and a sine in mm, its files hold the coordinate's metrics."""
+    import json
+
+    from pamsim import simulate
+    from pamsim.cli import main
+    from pamsim.scenarios.plant import (
+        dump_plant_scenario,
+        load_plant_scenario,
+        parse_plant_scenario,
+    )
+    from pamsim.shapes import CoordinateReferences, SineShape
+
+    folder, _ = lift
+    assert main(["check", str(folder / "lift.toml")]) == 0
+    assert "valid plant scenario 'lift-sine' (plant 'lift'" in capsys.readouterr().out
+    scenario = load_plant_scenario(folder / "lift.toml")
+    plant, controller = importlib.import_module("toy_plant"), importlib.import_module(
+        "toy_controller")
+    sine = CoordinateReferences(("x",), (SineShape(low=20.0, high=40.0, period_s=2.0),),
+                                (1000.0,))
+    direct = simulate(plant.LiftParams(), controller.LiftPDParams(), sine, duration=4.0)
+    # the sine by hand: 30 mm + 10 mm sin(pi t), in m
+    t = np.linspace(0.0, 4.0, 9)
+    np.testing.assert_allclose(sine.sample(t), 0.03 + 0.01 * np.sin(np.pi * t), atol=1e-15)
+    assert scenario.run().metrics() == direct.metrics()
+    out = folder / "lift-run"
+    assert main(["run", str(folder / "lift.toml"), "--out", str(out)]) == 0
+    written = json.loads((out / "metrics.json").read_text(encoding="utf-8"))
+    x = written["coordinates"]["x"]
+    assert x["rmse_mm"] == pytest.approx(direct.metrics().rmse, rel=1e-12)
+    assert written["plant"] == "lift" and written["unit"] == "mm"
+    header = (out / "timeseries.csv").read_text(encoding="utf-8").splitlines()[0]
+    assert header == "time_s,x_m,v_m_per_s,p_Pa,command,reference_m,error_m"
+    assert (out / "figure.png").stat().st_size > 10_000
+    assert parse_plant_scenario(dump_plant_scenario(scenario)) == scenario
+    heavier = scenario.with_values({"plant.mass_kg": 6.0, "reference.x.period_s": 1.0})
+    assert heavier.plant.mass_kg == 6.0 and heavier.reference["x"].period_s == 1.0
+    started = scenario.with_values({"start.x": 25.0})
+    assert started.run()["x"][0] == pytest.approx(0.025, abs=1e-15)
+
+
+@pytest.mark.parametrize("edit, expected", [
+    (("[reference.x]", "[reference.y]"),
+     r"reference\.y: unknown coordinate; plant 'lift' tracks x \[mm\]"),
+    (("[reference.x]", "[reference.y]"), r"reference\.x: required: plant 'lift' tracks x"),
+    (('kind = "sine"', 'kind = "spiral"'), r"'kind' must be one of constant, square"),
+    (("high = 40.0", "high = 10.0"), r"high \(10\.0\) must exceed low"),
+    (("low = 20.0", "low = nan"), r"low = nan: out of range"),
+    (('"toy_plant:LiftParams"', '"toy_plant:Nothing"'), "module 'toy_plant' has no 'Nothing'"),
+    (('"toy_plant:LiftParams"', '"toy_plant:X"'), "names 0, not a parameter set"),
+    (('"toy_plant:LiftParams"', '"toy_controller:LiftPDParams"'),
+     "LiftPDParams names no compiled module in the class attribute PLANT_MODULE"),
+    (('"toy_plant:LiftParams"', '"antigravity:Lift"'), "plant kind .*standard library"),
+    (('"toy_plant:LiftParams"', '"hoist"'), "unknown plant kind 'hoist'.*import path"),
+    (("mass_kg = 5.0", "mass = 5.0"), r"plant: mass: unknown key"),
+    (('kind = "toy_controller:LiftPDParams"', 'kind = "sliding-mode"'),
+     "controller: controller kind 'sliding-mode' is written for the knee plant"),
+    (("duration_s = 4.0", "duration_s = 4.0005"), "simulation.duration_s = 4.0005 s must be a "
+                                                  "whole number of control periods"),
+    (("duration_s = 4.0", "duration_s = 1.0\n[start]\nx = -5.0"),
+     r"start: the muscle cannot hold the mass at a lift of -5 mm"),
+])
+def test_a_plant_scenario_that_cannot_run_is_refused_by_check(lift, edit, expected, capsys):
+    from pamsim.cli import main
+
+    folder, _ = lift
+    text = (folder / "lift.toml").read_text(encoding="utf-8").replace(*edit)
+    path = folder / "refused_plant.toml"
+    path.write_text(text, encoding="utf-8")
+    for command in (["check", str(path)], ["run", str(path), "--out", str(folder / "no")]):
+        assert main(command) != 0
+        err = capsys.readouterr().err
+        assert "refused_plant.toml" in err and re.search(expected, err), err
+        assert "Traceback" not in err
+    assert not (folder / "no").exists()
+    assert "antigravity" not in sys.modules
+
+
+def test_an_installed_package_registers_a_plant_kind(lift):
+    import importlib.metadata
+
+    from pamsim.plants import external
+    from pamsim.scenarios.plant import dump_plant_scenario, parse_plant_scenario
+
+    folder, _ = lift
+    info = folder / "lift_pkg-1.0.dist-info"
+    info.mkdir(exist_ok=True)
+    (info / "METADATA").write_text("Metadata-Version: 2.1\nName: lift-pkg\nVersion: 1.0\n",
+                                   encoding="utf-8")
+    (info / "entry_points.txt").write_text("[pamsim.plants]\nlift = toy_plant:LiftParams\n",
+                                           encoding="utf-8")
+    importlib.invalidate_caches()
+    try:
+        text = (folder / "lift.toml").read_text(encoding="utf-8").replace(
+            '"toy_plant:LiftParams"', '"lift"')
+        scenario = parse_plant_scenario(text)
+        assert type(scenario.plant).__name__ == "LiftParams"
+        assert 'kind = "lift"' in dump_plant_scenario(scenario)
+    finally:
+        for child in info.iterdir():
+            child.unlink()
+        info.rmdir()
+        importlib.invalidate_caches()
+    assert "lift" not in external.registered()
+
+
+TWIN_LIFT = '''
+"""Two of the page's lifts side by side: two tracked coordinates, two valves."""
+import numpy as np
+from numba import njit
+
+import toy_plant as one
+from pamsim.plants.spec import PlantSpec, Tracked, signals
+
+
+
+class LiftParams(one.LiftParams):
+    PLANT_MODULE: one.ClassVar[str] = "twin_lift"
+
+
+N_STATES, N_INPUTS, N_MEASUREMENTS, N_REFERENCE = 6, 2, 6, 6
+TRACKED_STATES, TRACKED_SCALES = (0, 3), (1000.0, 1000.0)
+SPEC = PlantSpec(
+    kind="twin-lift", module=__name__,
+    states=signals(("x1", "v1", "p1", "x2", "v2", "p2"), ("m", "m/s", "Pa") * 2),
+    commands=signals(("command", "command_2"), ("-", "-")),
+    measurements=signals(("x1", "v1", "p1", "x2", "v2", "p2"), ("m", "m/s", "Pa") * 2),
+    tracked=(Tracked("x1", 0, "mm", 1000.0, (0, 1, 2)), Tracked("x2", 3, "mm", 1000.0, (3, 4, 5))),
+    outputs=(), failures=one.FAILURES, layout=None, description="two lifts")
+
+
+def pack(params):
+    return one.pack(params)
+
+
+def start_state(params, p, values):
+    return np.concatenate([one.start_state(params, p, v) for v in values])
+
+
+def n_commands(p):
+    return 2
+
+
+def state_scale(p):
+    return np.concatenate([one.state_scale(p)] * 2)
+
+
+def outputs_along(states, commands, p):
+    return np.zeros((states.shape[0], 0))
+
+
+@njit(cache=True)
+def inputs_of(applied):
+    return (applied[0], applied[1])
+
+
+@njit(cache=True)
+def rhs_into(t, x, u, p, dx):
+    one.rhs_into(t, x[:3], (u[0],), p, dx[:3])
+    one.rhs_into(t, x[3:], (u[1],), p, dx[3:])
+
+
+@njit(cache=True)
+def measure_into(x, p, y):
+    y[:] = x
+
+
+@njit(cache=True)
+def constrain(x, p):
+    pass
+
+
+@njit(cache=True)
+def check_state(x, p, margin):
+    code = one.check_state(x[:3], p, margin)
+    return code if code else one.check_state(x[3:], p, margin)
+
+
+'''
+
+
+TWIN_PD = '''
+"""PD on each of the twin lift's coordinates."""
+from typing import ClassVar
+
+import numpy as np
+from numba import njit
+from pydantic import BaseModel, ConfigDict
+
+KIND = "twin-pd"
+PLANTS, COMMANDS_WRITTEN = ("twin-lift",), 2
+
+
+class TwinPDParams(BaseModel):
+    model_config = ConfigDict(frozen=True, extra="forbid")
+    CONTROLLER_MODULE: ClassVar[str] = "twin_pd"
+    kind: str = KIND
+    kp_per_m: float = 400.0
+    kd_s_per_m: float = 20.0
+    sample_period: float = 1e-3
+
+    @property
+    def sample_rate_hz(self):
+        return 1.0 / self.sample_period
+
+
+def initial_state(params, reference, measurement, plant):
+    return np.zeros(1)
+
+
+def pack(params, plant):
+    return np.array([params.kp_per_m, params.kd_s_per_m])
+
+
+@njit(cache=True)
+def update(t, reference, measurement, state, gains, model, command):
+    for c in range(2):
+        u = (gains[0] * (reference[3 * c] - measurement[3 * c])
+             + gains[1] * (reference[3 * c + 1] - measurement[3 * c + 1]))
+        command[c] = min(max(u, -1.0), 1.0)
+'''
+
+
+def test_a_plant_that_tracks_two_coordinates_is_scored_per_coordinate(lift):
+    """Two independent lifts in one plant, each on its own reference: each coordinate's
+    metrics are those of one lift run alone on that reference, the aggregate is their mean
+    NRMSE (and the RMS of the RMSEs), and the batch engine's aggregate is the same."""
+    from pamsim import simulate
+    from pamsim.run.batch import simulate_batch
+    from pamsim.scenarios.plant import parse_plant_scenario
+
+    folder, _ = lift
+    (folder / "twin_lift.py").write_text(TWIN_LIFT, encoding="utf-8")
+    (folder / "twin_pd.py").write_text(TWIN_PD, encoding="utf-8")
+    scenario = parse_plant_scenario(
+        '[plant]\nkind = "twin_lift:LiftParams"\n'
+        '[controller]\nkind = "twin_pd:TwinPDParams"\n'
+        '[reference.x1]\nkind = "sine"\nlow = 20.0\nhigh = 40.0\nperiod_s = 2.0\n'
+        '[reference.x2]\nkind = "triangle"\nlow = 15.0\nhigh = 30.0\nperiod_s = 1.0\n'
+        '[simulation]\nduration_s = 2.0\n')
+    assert [name for name in scenario.references().names] == ["x1", "x2"]
+    result = scenario.run()
+    assert result.commands.shape[1] == 2
+    assert {"reference_x1", "error_x1", "reference_x2", "error_x2"} <= set(result.names)
+    metrics = result.metrics()
+    controller = importlib.import_module("toy_controller")
+    plant = importlib.import_module("toy_plant")
+    from pamsim.shapes import CoordinateReferences
+
+    for name in ("x1", "x2"):
+        alone = simulate(plant.LiftParams(), controller.LiftPDParams(),
+                         CoordinateReferences(("x",), (scenario.reference[name],), (1000.0,)),
+                         duration=2.0).metrics()
+        got = metrics.coordinates[name]
+        assert got.unit == "mm"
+        np.testing.assert_allclose([got.rmse, got.max_abs_error, got.nrmse_pct],
+                                   [alone.rmse, alone.max_abs_error, alone.nrmse_pct],
+                                   rtol=1e-9)
+    per = list(metrics.coordinates.values())
+    assert metrics.nrmse_pct == pytest.approx(0.5 * (per[0].nrmse_pct + per[1].nrmse_pct))
+    assert metrics.rmse == pytest.approx(np.sqrt(0.5 * (per[0].rmse ** 2 + per[1].rmse ** 2)))
+    assert metrics.max_abs_error == max(per[0].max_abs_error, per[1].max_abs_error)
+    batch = simulate_batch([scenario.plant] * 2, scenario.controller, scenario.references(),
+                           duration=2.0)
+    np.testing.assert_allclose(batch.metrics[0], [metrics.rmse, metrics.max_abs_error,
+                                                  metrics.nrmse_pct], rtol=1e-9)
+
+
+def test_the_shapes_by_hand():
+    """Each shape's value, rate and acceleration at hand-picked instants, in its unit."""
+    from pamsim.shapes import ConstantShape, CoordinateReferences, SquareShape, TriangleShape
+
+    t = np.array([0.0, 0.25, 0.5, 0.75, 1.0])
+    value, rate, acc = ConstantShape(value=7.0).values(t)
+    assert value.tolist() == [7.0] * 5 and not rate.any() and not acc.any()
+    value, rate, _ = SquareShape(low=-2.0, high=3.0, period_s=1.0).values(t)
+    assert value.tolist() == [3.0, 3.0, -2.0, -2.0, 3.0] and not rate.any()
+    value, rate, _ = TriangleShape(low=10.0, high=20.0, period_s=1.0).values(t)
+    np.testing.assert_allclose(value, [10.0, 15.0, 20.0, 15.0, 10.0], atol=1e-12)
+    assert rate.tolist() == [20.0, 20.0, -20.0, -20.0, 20.0]  # 2 x 10 / 1 s
+    rows = CoordinateReferences(("a", "b"), (ConstantShape(value=7.0),
+                                             TriangleShape(low=10.0, high=20.0, period_s=1.0)),
+                                (1000.0, 180.0 / np.pi)).rows(t)
+    assert rows.shape == (5, 6)
+    np.testing.assert_allclose(rows[:, 0], 0.007, rtol=1e-15)           # mm -> m
+    np.testing.assert_allclose(rows[1, 3], np.radians(15.0), rtol=1e-15)  # deg -> rad
+    np.testing.assert_allclose(rows[0, 4], np.radians(20.0), rtol=1e-15)

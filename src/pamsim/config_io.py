@@ -254,6 +254,19 @@ def model_classes(annotation) -> list:
     return []
 
 
+def _annotation_below(annotation, parts: list):
+    """A field's annotation as the next location part sees it: for a table of models by
+    name (``dict[str, Model]``), the part after the name (which is taken from ``parts``)."""
+    stripped = annotation
+    if typing.get_origin(stripped) is typing.Annotated:
+        stripped = typing.get_args(stripped)[0]
+    if typing.get_origin(stripped) is dict:
+        args = typing.get_args(stripped)
+        if len(args) == 2 and model_classes(args[1]) and parts:
+            return args[1], parts.pop(0)
+    return annotation, None
+
+
 def _field_at(loc: tuple, root: type[BaseModel]):
     """(model class, field name) that an error location points to, if any."""
     model, field = root, None
@@ -263,7 +276,8 @@ def _field_at(loc: tuple, root: type[BaseModel]):
         if not isinstance(part, str) or part not in model.model_fields:
             return model, None
         field = part
-        candidates = model_classes(model.model_fields[part].annotation)
+        annotation, _ = _annotation_below(model.model_fields[part].annotation, parts)
+        candidates = model_classes(annotation)
         if not candidates or not parts:
             return model, field
         if len(candidates) == 1:
@@ -288,7 +302,10 @@ def _shown_location(loc: tuple, root: type[BaseModel]) -> tuple[str, list[str] |
         if not isinstance(part, str) or model is None or part not in model.model_fields:
             model = None
             continue
-        candidates = model_classes(model.model_fields[part].annotation)
+        annotation, key = _annotation_below(model.model_fields[part].annotation, parts)
+        if key is not None:
+            shown.append(shorten(str(key), 60))
+        candidates = model_classes(annotation)
         if len(candidates) > 1:
             tags = [c.model_fields["kind"].default for c in candidates]
             if parts and parts[0] in tags:

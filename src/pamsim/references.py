@@ -401,9 +401,13 @@ Reference = Annotated[
 def reference_rows(reference, times: np.ndarray) -> np.ndarray:
     """The reference and its first two derivatives at ``times``: shape (n, 3), SI.
 
-    What the loop hands every controller (``[r, r', r'']``).
+    What the loop hands every controller (``[r, r', r'']``). A reference of several
+    coordinates (:class:`pamsim.shapes.CoordinateReferences`) gives its own rows, three
+    columns per coordinate.
     """
     times = np.asarray(times, dtype=np.float64)
+    if hasattr(reference, "rows"):
+        return np.asarray(reference.rows(times), dtype=np.float64)
     rows = np.empty((times.size, 3))
     rows[:, 0] = reference.sample(times)
     rows[:, 1], rows[:, 2] = reference.derivatives(times)

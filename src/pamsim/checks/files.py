@@ -8,6 +8,8 @@ Four kinds of TOML file, told apart by their top-level keys:
   (:mod:`pamsim.studies.compare`; ``pamsim compare``);
 - a **sweep** has ``kind`` (grid, random, monte-carlo), ``scenario``, ``samples``,
   ``[[parameters]]`` or ``[monte_carlo]`` (:mod:`pamsim.studies.sweep`; ``pamsim sweep``);
+- a **plant scenario** has a ``[plant]`` table that names a ``kind``: a plant of your own
+  (:mod:`pamsim.scenarios.plant`; ``pamsim run``);
 - anything else is a **knee scenario** (:mod:`pamsim.scenarios`; ``pamsim run``).
 
 A knee scenario is checked as ``pamsim run`` would check it before integrating
@@ -34,15 +36,17 @@ class FileError(ConfigError):
 SWEEP_KEYS = ("kind", "scenario", "samples", "parameters", "monte_carlo", "seed")
 COMPARE_KEYS = ("controllers", "references", "cases")
 RUN_COMMANDS = {"knee": "pamsim run {path} --out DIR", "rig": "pamsim rig {path} --out DIR",
+                "plant": "pamsim run {path} --out DIR",
                 "sweep": "pamsim sweep {path} --out DIR",
                 "compare": "pamsim compare {path} --out DIR"}
-KIND_NAMES = {"knee": "a knee scenario", "rig": "a rig scenario", "sweep": "a sweep file",
+KIND_NAMES = {"knee": "a knee scenario", "rig": "a rig scenario", "plant": "a plant scenario",
+              "sweep": "a sweep file",
               "compare": "a comparison file"}
 
 
 def file_kind(path: str | Path) -> str:
-    """``"knee"``, ``"rig"``, ``"compare"`` or ``"sweep"``: the kind of a TOML file pamsim
-    reads.
+    """``"knee"``, ``"rig"``, ``"plant"``, ``"compare"`` or ``"sweep"``: the kind of a TOML
+    file pamsim reads.
 
     Raises
     ------
@@ -56,6 +60,8 @@ def file_kind(path: str | Path) -> str:
         return "compare"
     if any(key in data for key in SWEEP_KEYS):
         return "sweep"
+    if isinstance(data.get("plant"), dict) and "kind" in data["plant"]:
+        return "plant"
     return "knee"
 
 
@@ -100,6 +106,16 @@ def check_file(path: str | Path) -> CheckReport:
                                  f"scenario (run it with "
                                  f"`{RUN_COMMANDS[kind].format(path=path)}`)",
                            compare_warnings(runs))
+    if kind == "plant":
+        from pamsim.checks.preflight import preflight_plant
+        from pamsim.scenarios.plant import load_plant_scenario
+
+        scenario = load_plant_scenario(path)
+        preflight_plant(scenario, str(path))
+        shapes = ", ".join(f"{name}: {shape.kind}" for name, shape in scenario.reference.items())
+        return CheckReport(kind, f"{path}: valid plant scenario {scenario.name!r} (plant "
+                                 f"{scenario.spec.kind!r}; references {shapes}; run it with "
+                                 f"`{RUN_COMMANDS[kind].format(path=path)}`)")
     from pamsim.checks.diagnostics import reference_warnings
     from pamsim.checks.preflight import preflight
     from pamsim.scenarios import load_scenario

@@ -50,28 +50,10 @@ def preflight(scenario, source: str = "<scenario>") -> StartState:
         With every reason :func:`~pamsim.run.simulation.simulate` would refuse the run
         before integrating, each naming the fields involved.
     """
-    from pamsim.run.simulation import equilibrium_state, whole_ratio
+    from pamsim.run.simulation import equilibrium_state
 
-    problems = []
     sim, controller = scenario.simulation, scenario.controller
-    period = controller.sample_period
-    samples = 0
-    try:
-        samples = whole_ratio(sim.duration_s, period, "duration / control period")
-    except ValueError as error:
-        problems.append(f"simulation.duration_s = {sim.duration_s:g} s must be a whole number of "
-                        f"control periods (1 / controller.sample_rate_hz = {period:.6g} s): "
-                        f"{error}")
-    if samples > MAX_CONTROL_SAMPLES:
-        problems.append(f"simulation.duration_s x controller.sample_rate_hz = {samples} control "
-                        f"samples; at most {MAX_CONTROL_SAMPLES} (every sample is kept in "
-                        "memory): shorten the run or lower the sample rate")
-    try:
-        whole_ratio(period, sim.time_step_s, "control period / time_step")
-    except ValueError as error:
-        problems.append(f"simulation.time_step_s = {sim.time_step_s:g} s must divide the control "
-                        f"period (1 / controller.sample_rate_hz = {period:.6g} s) a whole number "
-                        f"of times: {error}")
+    problems, samples = _timing_problems(sim, controller)
     state = angle = mean = None
     try:
         angle = _start_angle(scenario)
@@ -103,3 +85,70 @@ def preflight(scenario, source: str = "<scenario>") -> StartState:
     if problems:
         raise ConfigError(source, problems)
     return StartState(angle, mean, state, samples)
+
+
+def _timing_problems(sim, controller) -> tuple[list[str], int]:
+    """Problems of a run's duration, control period and step, and its control samples."""
+    from pamsim.run.simulation import whole_ratio
+
+    problems = []
+    period = controller.sample_period
+    samples = 0
+    try:
+        samples = whole_ratio(sim.duration_s, period, "duration / control period")
+    except ValueError as error:
+        problems.append(f"simulation.duration_s = {sim.duration_s:g} s must be a whole number of "
+                        f"control periods (1 / controller.sample_rate_hz = {period:.6g} s): "
+                        f"{error}")
+    if samples > MAX_CONTROL_SAMPLES:
+        problems.append(f"simulation.duration_s x controller.sample_rate_hz = {samples} control "
+                        f"samples; at most {MAX_CONTROL_SAMPLES} (every sample is kept in "
+                        "memory): shorten the run or lower the sample rate")
+    try:
+        whole_ratio(period, sim.time_step_s, "control period / time_step")
+    except ValueError as error:
+        problems.append(f"simulation.time_step_s = {sim.time_step_s:g} s must divide the control "
+                        f"period (1 / controller.sample_rate_hz = {period:.6g} s) a whole number "
+                        f"of times: {error}")
+    return problems, samples
+
+
+def preflight_plant(scenario, source: str = "<scenario>") -> None:
+    """Check that a plant scenario (:mod:`pamsim.scenarios.plant`) can start: its timing,
+    that its controller fits its plant, and that the plant has a start state there.
+
+    Raises
+    ------
+    ConfigError
+        With every reason the run would be refused before integrating.
+    """
+    from pamsim.controllers import fit_problem
+    from pamsim.run.simulation import controller_module_of, plant_module_of
+
+    problems, _ = _timing_problems(scenario.simulation, scenario.controller)
+    plant = plant_module_of(scenario.plant)
+    try:
+        problem = fit_problem(controller_module_of(scenario.controller), plant.SPEC)
+        if problem is not None:
+            problems.append(f"controller: {problem}")
+    except ValueError as error:
+        problems.append(f"controller: {error}")
+    values = scenario.start_values()
+    try:
+        p = plant.pack(scenario.plant)
+        state = np.asarray(plant.start_state(scenario.plant, p, float(values[0])
+                                             if values.size == 1 else values), dtype=np.float64)
+        if state.shape != (plant.SPEC.n_states,) or not np.all(np.isfinite(state)):
+            problems.append(f"start: the plant's start state is {shown_state(state)}, not "
+                            f"{plant.SPEC.n_states} finite values (check the [plant] values)")
+    except (ValueError, ArithmeticError) as error:
+        problems.append(f"start: {error} (at the [start] values, or else the references' "
+                        "first values, with the [plant] values)")
+    if problems:
+        raise ConfigError(source, problems)
+
+
+def shown_state(state: np.ndarray) -> str:
+    """A state vector for a message: its shape, and its values if short."""
+    return (np.array2string(state, precision=4) if state.size <= 12
+            else f"an array of shape {state.shape}")

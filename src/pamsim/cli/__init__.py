@@ -23,12 +23,14 @@ def _warn(lines) -> None:
 
 def _cmd_run(args) -> int:
     from pamsim.checks.diagnostics import loop_health, reachable_range, reference_warnings
-    from pamsim.checks.files import refuse_other_kind
+    from pamsim.checks.files import file_kind, refuse_other_kind
     from pamsim.checks.preflight import preflight
     from pamsim.io import atomic_write_text, json_text
     from pamsim.plots import save_figure
     from pamsim.scenarios import load_scenario
 
+    if file_kind(args.scenario) == "plant":
+        return _run_plant(args)
     refuse_other_kind(args.scenario, "knee")
     scenario = load_scenario(args.scenario)
     preflight(scenario, str(args.scenario))
@@ -51,6 +53,31 @@ def _cmd_run(args) -> int:
     save_figure(figure, out / "figure.png")
     print(f"{scenario.name}: RMSE {metrics.rmse_deg:.3f} deg, max |e| {metrics.mae_deg:.3f} deg, "
           f"NRMSE {metrics.nrmse_text()}  -> {out}/timeseries.csv, metrics.json, figure.png")
+    return 0
+
+
+def _run_plant(args) -> int:
+    """``pamsim run`` on a plant scenario: a plant of your own (:mod:`pamsim.scenarios.plant`)."""
+    from pamsim.checks.preflight import preflight_plant
+    from pamsim.io import atomic_write_text, json_text
+    from pamsim.plots import save_figure
+    from pamsim.scenarios.plant import load_plant_scenario
+
+    scenario = load_plant_scenario(args.scenario)
+    preflight_plant(scenario, str(args.scenario))
+    result = scenario.run(engine=args.engine)
+    metrics = result.metrics()
+    out = Path(args.out)
+    figure = result.plot(title=f"{scenario.name}: NRMSE {metrics.nrmse_text()}")
+    summary = {"scenario": scenario.name, "plant": scenario.spec.kind, "engine": args.engine,
+               **metrics.as_dict(), "stats": result.stats}
+    result.to_csv(out / "timeseries.csv")
+    atomic_write_text(out / "metrics.json", json_text(summary))
+    save_figure(figure, out / "figure.png")
+    per = "; ".join(f"{name}: RMSE {m.rmse:.4g} {m.unit}, max |e| {m.max_abs_error:.4g} {m.unit}"
+                    for name, m in metrics.coordinates.items())
+    print(f"{scenario.name}: {per}; NRMSE {metrics.nrmse_text()}  -> {out}/timeseries.csv, "
+          "metrics.json, figure.png")
     return 0
 
 
@@ -276,8 +303,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"pamsim {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
 
-    run = sub.add_parser("run", help="simulate a scenario TOML file")
-    run.add_argument("scenario", help="scenario file (TOML)")
+    run = sub.add_parser("run", help="simulate a scenario TOML file (the knee's, or a plant "
+                                     "scenario naming a plant of your own)")
+    run.add_argument("scenario", help="knee scenario or plant scenario file (TOML)")
     run.add_argument("--out", required=True, help="output folder")
     run.add_argument("--engine", choices=("compiled", "reference"), default="compiled",
                      help="fixed-step compiled loop (default) or solve_ivp reference path")
@@ -287,10 +315,11 @@ def build_parser() -> argparse.ArgumentParser:
     paper.add_argument("--out", default="results", help="output folder (default: results)")
     paper.set_defaults(func=_cmd_paper)
 
-    check = sub.add_parser("check", help="validate a scenario, rig scenario, sweep or "
-                                         "comparison file without running it")
-    check.add_argument("scenario", metavar="FILE", help="knee scenario, rig scenario, sweep or "
-                                                        "comparison file (TOML)")
+    check = sub.add_parser("check", help="validate a scenario, plant scenario, rig scenario, "
+                                         "sweep or comparison file without running it")
+    check.add_argument("scenario", metavar="FILE", help="knee scenario, plant scenario, rig "
+                                                        "scenario, sweep or comparison file "
+                                                        "(TOML)")
     check.set_defaults(func=_cmd_check)
 
     defaults = sub.add_parser("defaults", help="print a scenario with every default written out")

@@ -47,6 +47,41 @@ def plot_result(result, title: str | None = None):
     return fig
 
 
+def plot_plant_result(result, title: str | None = None):
+    """Any plant's run: each tracked coordinate and its reference in its display unit,
+    the pressures [bar abs] (every state in Pa) and the valve commands."""
+    spec = result.spec
+    pressures = [s.name for s in spec.states if s.unit == "Pa"]
+    rows = len(spec.tracked) + (1 if pressures else 0) + 1
+    fig, ax = _figure(rows, size=(8.0, 2.2 * rows + 0.6))
+    t = result.time
+    from pamsim.run.result import tracking_names
+
+    for c, (tracked, names) in enumerate(zip(spec.tracked, tracking_names(spec))):
+        scale = tracked.display_scale
+        if names[0] in result.names:
+            ax[c, 0].plot(t, scale * result[names[0]], color="0.3", lw=1.2, label="reference")
+        ax[c, 0].plot(t, scale * result[tracked.name], "C0--", lw=1.2, label="response")
+        ax[c, 0].set_ylabel(f"{tracked.name} [{tracked.display_unit}]")
+        ax[c, 0].legend(loc="upper right")
+    row = len(spec.tracked)
+    if pressures:
+        for k, name in enumerate(pressures):
+            ax[row, 0].plot(t, result[name] / BAR, f"C{(k + 2) % 10}", lw=1.0, label=name)
+        ax[row, 0].set_ylabel("pressure [bar abs]")
+        ax[row, 0].legend(loc="upper right")
+        row += 1
+    for k, name in enumerate(n for n in result.names if n in {c.name for c in spec.commands}):
+        ax[row, 0].plot(t, result[name], f"C{(k + 1) % 10}", lw=0.8, label=name)
+    ax[row, 0].set_ylabel("valve command [-]")
+    ax[row, 0].set_xlabel("time [s]")
+    for a in ax[:, 0]:
+        a.grid(alpha=0.3)
+    if title:
+        fig.suptitle(title)
+    return fig
+
+
 def plot_static_force(curves: dict, eps: np.ndarray, title: str):
     """Isobaric static force curves: ``curves`` maps a label to forces [N] over ``eps``."""
     fig, ax = _figure(1, size=(7.0, 4.8))

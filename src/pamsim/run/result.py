@@ -16,12 +16,23 @@ from pamsim.plants import knee
 from pamsim.plants.spec import PlantSpec
 
 
+def tracking_names(spec: PlantSpec) -> tuple[tuple[str, str], ...]:
+    """``(reference, error)`` signal names of each tracked coordinate: ``reference`` and
+    ``error`` for a plant that tracks one, ``reference_<name>`` and ``error_<name>`` for
+    each of several."""
+    if len(spec.tracked) == 1:
+        return (("reference", "error"),)
+    return tuple((f"reference_{t.name}", f"error_{t.name}") for t in spec.tracked)
+
+
 def signal_units(spec: PlantSpec) -> dict[str, str]:
     """SI unit of every signal of a result of a ``spec`` plant, by name."""
-    tracked = spec.tracked[0]
-    unit = spec.states[tracked.state].unit
-    return {"time": "s", **{c.name: c.unit for c in spec.commands}, "reference": unit,
-            "error": unit, **dict(zip(spec.state_names, spec.state_units)),
+    tracking = {}
+    for tracked, names in zip(spec.tracked, tracking_names(spec)):
+        unit = spec.states[tracked.state].unit
+        tracking.update(dict.fromkeys(names, unit))
+    return {"time": "s", **{c.name: c.unit for c in spec.commands}, **tracking,
+            **dict(zip(spec.state_names, spec.state_units)),
             **dict(zip(spec.output_names, spec.output_units))}
 
 
@@ -38,6 +49,55 @@ class CoordinateMetrics:
     max_abs_error: float
     nrmse_pct: float | None
     unit: str
+
+    def as_dict(self) -> dict:
+        """The metrics by name, the unit in the names: ``rmse_mm``, ``max_abs_error_mm``,
+        ``nrmse_pct`` (None for a constant reference)."""
+        unit = self.unit.replace("/", "_per_").replace(" ", "")
+        return {f"rmse_{unit}": self.rmse, f"max_abs_error_{unit}": self.max_abs_error,
+                "nrmse_pct": self.nrmse_pct}
+
+
+@dataclass(frozen=True)
+class PlantMetrics:
+    """Table II's metrics of every tracked coordinate of a plant, and their aggregate.
+
+    ``coordinates`` holds each coordinate's :class:`CoordinateMetrics` by name. The
+    aggregate is the batch engine's (:func:`pamsim.engine.loop.tracking_metrics_into`):
+    ``nrmse_pct`` the mean of the coordinates' NRMSEs (None when one has a constant
+    reference), ``rmse`` the root mean square of their RMSEs and ``max_abs_error`` the
+    largest, both in ``unit``, the coordinates' common display unit (None when their
+    units differ: then only the NRMSE aggregates them meaningfully). A plant that tracks
+    one coordinate has that coordinate's metrics as its aggregate.
+    """
+
+    coordinates: dict
+    rmse: float
+    max_abs_error: float
+    nrmse_pct: float | None
+    unit: str | None
+
+    def as_dict(self) -> dict:
+        """Per coordinate its metrics (``{"x": {"rmse_mm": ...}}``), then the aggregate."""
+        return {"coordinates": {name: m.as_dict() for name, m in self.coordinates.items()},
+                "rmse": self.rmse, "max_abs_error": self.max_abs_error,
+                "nrmse_pct": self.nrmse_pct, "unit": self.unit}
+
+    def nrmse_text(self) -> str:
+        """The aggregate NRMSE for a line of text ("n/a" for a constant reference)."""
+        return "n/a" if self.nrmse_pct is None else f"{self.nrmse_pct:.3f} %"
+
+
+def coordinate_metrics(reference: np.ndarray, response: np.ndarray, unit: str,
+                       scale: float) -> CoordinateMetrics:
+    """Table II's metrics of one coordinate from its reference and response [SI], shown in
+    ``unit`` (``scale`` times SI)."""
+    reference = scale * np.asarray(reference, dtype=np.float64)
+    error = reference - scale * np.asarray(response, dtype=np.float64)
+    span = float(np.max(reference) - np.min(reference))
+    rmse = float(np.sqrt(np.mean(error ** 2)))
+    return CoordinateMetrics(rmse, float(np.max(np.abs(error))),
+                             100.0 * rmse / span if span > 0.0 else None, unit)
 
 
 @dataclass(frozen=True, eq=False)
@@ -107,7 +167,8 @@ class SimulationResult:
     @property
     def names(self) -> tuple[str, ...]:
         """Every signal name (an open-loop run has no ``reference`` and ``error``)."""
-        tracking = ("reference", "error") if self.reference is not None else ()
+        tracking = (sum(tracking_names(self.spec), ()) if self.reference is not None
+                    else ())
         return (("time",) + self.spec.state_names + self._commands + tracking
                 + self.spec.output_names)
 
@@ -119,9 +180,14 @@ class SimulationResult:
             return self.states[:, spec.state_index(name)]
         if name in self._commands:
             return self.commands[:, self._commands.index(name)]
-        if name in ("reference", "error") and self.reference is not None:
-            tracked = self.states[:, spec.tracked[0].state]
-            return self.reference if name == "reference" else self.reference - tracked
+        if self.reference is not None:
+            for c, names in enumerate(tracking_names(spec)):
+                if name in names:
+                    reference = (self.reference if self.reference.ndim == 1
+                                 else self.reference[:, c])
+                    if name == names[0]:
+                        return reference
+                    return reference - self.states[:, spec.tracked[c].state]
         if name in spec.output_names:
             return self.outputs[:, spec.output_names.index(name)]
         raise KeyError(f"no signal {name!r}; signals are {', '.join(self.names)}")
@@ -131,22 +197,29 @@ class SimulationResult:
         self[name]  # raise a clear KeyError for an unknown name
         return signal_units(self.spec)[name]
 
-    def metrics(self) -> TrackingMetrics | CoordinateMetrics:
+    def metrics(self) -> TrackingMetrics | PlantMetrics:
         """RMSE, maximum absolute error [deg] and NRMSE [%] over the whole run (for a
-        plant other than the knee, a :class:`CoordinateMetrics` in its tracked
-        coordinate's display unit)."""
+        plant other than the knee, a :class:`PlantMetrics`: each tracked coordinate's in
+        its display unit, and their aggregate)."""
         if self.reference is None:
             raise ValueError("an open-loop run has no reference to score against")
-        tracked = self.spec.tracked[0]
-        if self.spec is knee.SPEC:
-            return tracking_metrics(self.reference, self[tracked.name])
-        reference = tracked.display_scale * np.asarray(self.reference, dtype=np.float64)
-        error = reference - tracked.display_scale * self[tracked.name]
-        span = float(np.max(reference) - np.min(reference))
-        rmse = float(np.sqrt(np.mean(error ** 2)))
-        return CoordinateMetrics(rmse, float(np.max(np.abs(error))),
-                                 100.0 * rmse / span if span > 0.0 else None,
-                                 tracked.display_unit)
+        spec = self.spec
+        if spec is knee.SPEC:
+            return tracking_metrics(self.reference, self[spec.tracked[0].name])
+        per = {t.name: coordinate_metrics(self[names[0]], self[t.name], t.display_unit,
+                                          t.display_scale)
+               for t, names in zip(spec.tracked, tracking_names(spec))}
+        values = list(per.values())
+        if len(values) == 1:
+            one = values[0]
+            return PlantMetrics(per, one.rmse, one.max_abs_error, one.nrmse_pct, one.unit)
+        units = {m.unit for m in values}
+        nrmse = [m.nrmse_pct for m in values]
+        return PlantMetrics(
+            per, float(np.sqrt(np.mean([m.rmse ** 2 for m in values]))),
+            max(m.max_abs_error for m in values),
+            None if None in nrmse else float(np.mean(nrmse)),
+            units.pop() if len(units) == 1 else None)
 
     def to_pandas(self):
         """A DataFrame with one column per signal, named ``<signal>_<unit>``."""
@@ -174,9 +247,12 @@ class SimulationResult:
         return atomic_write(path, write)
 
     def plot(self, title: str | None = None):
-        """Figure: angle and reference [deg], pressures [bar], valve command."""
-        from pamsim.plots import plot_result
+        """Figure: angle and reference [deg], pressures [bar], valve command (for another
+        plant: each tracked coordinate in its display unit, its pressures and commands)."""
+        from pamsim.plots import plot_plant_result, plot_result
 
+        if self.spec is not knee.SPEC:
+            return plot_plant_result(self, title=title)
         return plot_result(self, title=title)
 
 

@@ -363,8 +363,8 @@ def _prepare_other_plant(plant_mod, plant, controller, reference, *, duration, t
                          f"gives {rows.shape[1]}")
     p = plant_mod.pack(plant)
     model_p = p if model is None else plant_mod.pack(model)
-    x0 = np.asarray(plant_mod.start_state(plant, p, float(rows[0, 0]) if start is None
-                                          else float(start)), dtype=np.float64)
+    x0 = np.asarray(plant_mod.start_state(plant, p, start_values(spec, rows, start)),
+                    dtype=np.float64)
     if x0.shape != (spec.n_states,):
         raise ValueError(f"plant {spec.kind!r}: start_state gave shape {x0.shape}, not "
                          f"({spec.n_states},)")
@@ -379,6 +379,30 @@ def _prepare_other_plant(plant_mod, plant, controller, reference, *, duration, t
                        _short(module.__name__, "pamsim.controllers"), slots, values, noise,
                        quantum, delay, float(pressure_margin),
                        _short(plant_mod.__name__, "pamsim.plants"))
+
+
+def start_values(spec, rows: np.ndarray, start=None):
+    """What a plant's ``start_state`` takes: the tracked coordinate's start value [SI] (a
+    float), or for a plant that tracks several an array of one value each; ``start`` (a
+    float, or a sequence of one per coordinate) or else the reference's first row."""
+    first = [float(rows[0, t.columns[0]]) for t in spec.tracked]
+    if start is not None:
+        given = np.atleast_1d(np.asarray(start, dtype=np.float64))
+        if given.shape != (len(first),):
+            raise ValueError(f"plant {spec.kind!r} tracks {len(first)} coordinate(s) "
+                             f"({', '.join(t.name for t in spec.tracked)}); the start gives "
+                             f"{given.size} value(s)")
+        first = given.tolist()
+    return first[0] if len(first) == 1 else np.array(first)
+
+
+def reference_values(spec, rows: np.ndarray) -> np.ndarray:
+    """The tracked coordinates' reference values from the loop's rows: shape (n,) for a
+    plant that tracks one coordinate, (n, k) for k of them."""
+    columns = [t.columns[0] for t in spec.tracked]
+    if len(columns) == 1:
+        return np.ascontiguousarray(rows[:, columns[0]])
+    return np.ascontiguousarray(rows[:, columns])
 
 
 def run_prepared(run: PreparedRun, method: str | ButcherTableau = "rk4", *,
@@ -421,7 +445,7 @@ def run_prepared(run: PreparedRun, method: str | ButcherTableau = "rk4", *,
     else:
         raise ValueError(f"engine must be 'compiled' or 'reference'; got {engine!r}")
     stats["wall_time_s"] = _time.perf_counter() - started
-    reference = np.ascontiguousarray(run.reference[:, 0]) if closed_loop else None
+    reference = reference_values(spec, run.reference) if closed_loop else None
     return SimulationResult(run.times, states, commands, reference, run.p, engine, stats, spec)
 
 
