@@ -559,3 +559,42 @@ def test_the_shapes_by_hand():
     np.testing.assert_allclose(rows[:, 0], 0.007, rtol=1e-15)           # mm -> m
     np.testing.assert_allclose(rows[1, 3], np.radians(15.0), rtol=1e-15)  # deg -> rad
     np.testing.assert_allclose(rows[0, 4], np.radians(20.0), rtol=1e-15)
+
+
+def test_a_sweep_runs_a_plant_scenario(lift):
+    """A grid over the lift's mass and its reference's period: each row is the run of the
+    scenario with those values, its metrics in the coordinate's unit; a Monte Carlo sweep
+    perturbs every number of the user's parameter set."""
+    import csv
+
+    from pamsim.cli import main
+    from pamsim.scenarios.plant import load_plant_scenario
+
+    folder, _ = lift
+    (folder / "lift_grid.toml").write_text(
+        'kind = "grid"\nscenario = "lift.toml"\n[[parameters]]\nname = "plant.mass_kg"\n'
+        'values = [4.0, 6.0]\n[[parameters]]\nname = "reference.x.period_s"\n'
+        'values = [1.0, 2.0]\n', encoding="utf-8")
+    assert main(["sweep", str(folder / "lift_grid.toml"), "--out", str(folder / "lift-grid")]) == 0
+    with open(folder / "lift-grid" / "results.csv", encoding="utf-8") as file:
+        rows = list(csv.DictReader(file))
+    assert list(rows[0])[:6] == ["run", "plant.mass_kg", "reference.x.period_s", "rmse_mm",
+                                 "max_abs_error_mm", "nrmse_pct"]
+    base = load_plant_scenario(folder / "lift.toml")
+    for row in rows:
+        alone = base.with_values({"plant.mass_kg": float(row["plant.mass_kg"]),
+                                  "reference.x.period_s": float(row["reference.x.period_s"])})
+        metrics = alone.run().metrics()
+        assert float(row["rmse_mm"]) == pytest.approx(metrics.rmse, rel=1e-9)
+        assert float(row["nrmse_pct"]) == pytest.approx(metrics.nrmse_pct, rel=1e-9)
+        assert row["air_use_NL"] == "" and row["failed"] == "False"
+    (folder / "lift_mc.toml").write_text(
+        'kind = "monte-carlo"\nscenario = "lift.toml"\nsamples = 4\nseed = 1\n'
+        '[monte_carlo]\nall_plant_parameters = true\nrelative = 0.05\n', encoding="utf-8")
+    assert main(["sweep", str(folder / "lift_mc.toml"), "--out", str(folder / "lift-mc")]) == 0
+    header = (folder / "lift-mc" / "results.csv").read_text(encoding="utf-8").splitlines()[0]
+    assert "plant.mass_kg" in header and "plant.valve_area_m2" in header
+    (folder / "lift_bad.toml").write_text(
+        'kind = "grid"\nscenario = "lift.toml"\n[[parameters]]\nname = "reference.y.low"\n'
+        'values = [1.0]\n', encoding="utf-8")
+    assert main(["check", str(folder / "lift_bad.toml")]) != 0

@@ -95,7 +95,9 @@ def simulate_batch(plants, controllers, references, *, duration: float = DEFAULT
     duration, time_step, method, pressure_margin
         As in :func:`~pamsim.run.simulation.simulate`.
     start : StartParams or sequence of StartParams, optional
-        Start of each run (default: at rest at the reference's first value).
+        Start of each run (default: at rest at the reference's first value). For a plant
+        other than the knee, the tracked coordinates' start values [SI] (a float, or an
+        array of one per coordinate), or a sequence of those, one per run.
     trajectories : bool
         Also return every run's states and commands at the control instants
         (n x (m+1) x 8 floats: mind the memory for large batches).
@@ -137,10 +139,14 @@ def simulate_batch(plants, controllers, references, *, duration: float = DEFAULT
     for i in range(n):
         st = starts[i]
         knee_start = isinstance(plants[i], KneeParams)  # another plant starts by its module
+        if isinstance(st, StartParams):
+            angle = None if st.angle_deg is None else math.radians(st.angle_deg)
+        else:  # another plant's start values, SI
+            angle, knee_start = st, False
         try:
             run = prepare_closed_loop(
                 plants[i], controllers[i], references[i], duration=duration, time_step=time_step,
-                start_angle=None if st.angle_deg is None else math.radians(st.angle_deg),
+                start_angle=angle,
                 mean_gauge_pressure=st.mean_gauge_pressure(plants[i]) if knee_start else None,
                 model=models[i], disturbances=disturbances[i], pressure_margin=pressure_margin,
                 cache=cache)

@@ -157,6 +157,10 @@ class PlantScenario(Params):
         kwargs.update(overrides)
         return simulate(self.plant, self.controller, self.references(), **kwargs)
 
+    def batch_key(self) -> tuple:
+        """What runs of one batch must share: the controller's kind and rate."""
+        return (self.controller.kind, self.controller.sample_rate_hz)
+
     def table(self) -> dict:
         """The scenario as the nested tables of its file (kinds as the file names them)."""
         return self.model_dump(mode="json")

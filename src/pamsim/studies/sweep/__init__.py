@@ -21,7 +21,10 @@ Keys of the sweep file (every other key is an error that names it):
     Free text; the name defaults to the file's stem.
 ``scenario``
     A scenario file name, relative to the sweep file, or an inline ``[scenario]`` table
-    (the format of :mod:`pamsim.scenarios`, omitted keys take their defaults).
+    (the format of :mod:`pamsim.scenarios`, omitted keys take their defaults), or a plant
+    scenario (:mod:`pamsim.scenarios.plant`: a plant of your own), whose metric columns
+    carry its coordinates' unit (``rmse_mm``, ``max_abs_error_mm``) and whose
+    ``air_use_NL`` and ``oscillating`` cells, measures of the knee's model, stay empty.
 ``kind``
     ``"grid"``: every combination of the parameters' values, the last parameter varying
     fastest. ``"random"``: ``samples`` runs, each parameter drawn independently, uniformly in

@@ -19,7 +19,9 @@ import numpy as np
 
 from pamsim.config_io import ConfigError
 from pamsim.io import atomic_write_text, json_text
+from pamsim.metrics import saturation_share
 from pamsim.scenarios import Scenario
+from pamsim.scenarios.plant import PlantScenario
 from pamsim.studies.sweep.spec import Sweep
 from pamsim.studies.sweep.store import (
     FAILED_INDEX,
@@ -86,6 +88,9 @@ def run_row(run: int, scenario: Scenario, batch, j: int) -> tuple:
     """
     from pamsim.studies.compare import Run, metrics_row
 
+    if isinstance(scenario, PlantScenario):  # air and oscillation are the knee's measures
+        return (run, *(float(v) for v in batch.metrics[j]), math.nan,
+                saturation_share(batch.commands[j]), None, False, "")
     compared = metrics_row(Run("", "", "", scenario), batch, j)
     return (run, *(float(v) for v in batch.metrics[j]), float(compared["air_use_NL"]),
             float(compared["valve_saturation_pct"]), compared["oscillating"], False, "")
@@ -114,13 +119,22 @@ def run_chunk(chunk: Chunk) -> list[tuple]:
                                            threads=chunk.threads))]
     try:
         with _KERNEL_LOCK:
-            result = simulate_batch(
-                [s.plant for s in chunk.scenarios], [s.controller for s in chunk.scenarios],
-                [s.reference for s in chunk.scenarios], start=[s.start for s in chunk.scenarios],
-                duration=first.duration_s, time_step=first.time_step_s, method=first.method,
-                pressure_margin=first.pressure_margin, threads=chunk.threads,
-                trajectories=True, models=[s.controller_model() for s in chunk.scenarios],
-                disturbances=[s.active_disturbances() for s in chunk.scenarios])
+            if isinstance(chunk.scenarios[0], PlantScenario):
+                result = simulate_batch(
+                    [s.plant for s in chunk.scenarios], [s.controller for s in chunk.scenarios],
+                    [s.references() for s in chunk.scenarios],
+                    start=[s.start_values() for s in chunk.scenarios],
+                    duration=first.duration_s, time_step=first.time_step_s,
+                    method=first.method, pressure_margin=first.pressure_margin,
+                    threads=chunk.threads, trajectories=True)
+            else:
+                result = simulate_batch(
+                    [s.plant for s in chunk.scenarios], [s.controller for s in chunk.scenarios],
+                    [s.reference for s in chunk.scenarios], start=[s.start for s in chunk.scenarios],
+                    duration=first.duration_s, time_step=first.time_step_s, method=first.method,
+                    pressure_margin=first.pressure_margin, threads=chunk.threads,
+                    trajectories=True, models=[s.controller_model() for s in chunk.scenarios],
+                    disturbances=[s.active_disturbances() for s in chunk.scenarios])
     except ValueError as error:
         if len(chunk.runs) == 1:
             message = CANNOT_RUN_PREFIX + _RUN_PREFIX.sub("", _one_line(error))

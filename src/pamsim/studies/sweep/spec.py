@@ -31,7 +31,9 @@ from pamsim.config_io import (
     shown,
 )
 from pamsim.params import Params
+from pamsim.run.batch import METRIC_NAMES
 from pamsim.scenarios import Scenario, field_range, parse_scenario, validate_scenario
+from pamsim.scenarios.plant import PlantScenario, is_plant_scenario, validate_plant_scenario
 
 SWEEP_FORMAT = 1
 KINDS = ("grid", "random", "monte-carlo")
@@ -209,10 +211,15 @@ def _adapter(model: type[BaseModel], name: str) -> TypeAdapter:
 
 
 def _scenario_field(base: Scenario, path: str) -> _Field | str:
-    """The leaf field at dotted ``path`` of ``base``, or a message saying why there is none."""
+    """The leaf field at dotted ``path`` of ``base``, or a message saying why there is none.
+
+    A table of tables by name (a plant scenario's ``reference.<coordinate>``) takes the name
+    as the next part of the path."""
     node: BaseModel = base
     parts = path.split(".")
-    for depth, part in enumerate(parts):
+    depth = 0
+    while depth < len(parts):
+        part = parts[depth]
         fields = type(node).model_fields
         here = ".".join(parts[:depth]) or "the scenario"
         if isinstance(node, BaseModel) and getattr(node, "kind", None) is not None and depth:
@@ -225,9 +232,16 @@ def _scenario_field(base: Scenario, path: str) -> _Field | str:
                 return (f"{shown(path)} is a table, not a parameter: name one of its fields, "
                         f"{', '.join(type(value).model_fields)}")
             return _Field(path, type(node), part, value)
+        if isinstance(value, dict) and depth < len(parts) - 2:  # a table of tables by name
+            depth += 1
+            if parts[depth] not in value:
+                return (f"unknown parameter {shown(path)}: {'.'.join(parts[:depth])} has "
+                        f"{', '.join(value)}")
+            value = value[parts[depth]]
         if not isinstance(value, BaseModel):
             return f"unknown parameter {shown(path)}: {'.'.join(parts[:depth + 1])} is not a table"
         node = value
+        depth += 1
     return f"unknown parameter {shown(path)}"
 
 
@@ -324,7 +338,21 @@ class Sweep:
                 node[part] = dict(node[part])
                 node = node[part]
             node[leaf] = value
+        if isinstance(self.base, PlantScenario):
+            return validate_plant_scenario(data, f"run {run}")
         return validate_scenario(data, f"run {run}")
+
+    @property
+    def metric_names(self) -> tuple[str, str, str]:
+        """The metric columns: Table II's in deg for the knee; for a plant scenario the RMSE
+        and maximum error in the tracked coordinates' common display unit
+        (``rmse_mm``, ``max_abs_error_mm``; without a unit when they differ: the
+        aggregate of :class:`pamsim.run.result.PlantMetrics`), and the NRMSE [%]."""
+        if not isinstance(self.base, PlantScenario):
+            return METRIC_NAMES
+        units = {t.display_unit for t in self.base.spec.tracked}
+        unit = "_" + units.pop().replace("/", "_per_").replace(" ", "") if len(units) == 1 else ""
+        return (f"rmse{unit}", f"max_abs_error{unit}", "nrmse_pct")
 
 
 def load_sweep(path: str | Path) -> Sweep:
@@ -364,9 +392,13 @@ def _base_scenario(spec: SweepSpec, source: str, base: Path) -> Scenario:
             raise SweepConfigError(source, [f"scenario = {shown(spec.scenario)}: {problem} (the "
                                             "scenario file, relative to the sweep file)"
                                             for problem in error.problems]) from None
+        if is_plant_scenario(parse_toml(text, str(path))):
+            return validate_plant_scenario(parse_toml(text, str(path)), str(path))
         return parse_scenario(text, source=str(path), base=path.parent)
     if isinstance(spec.scenario, dict):
         data = copy.deepcopy(spec.scenario)
+        if is_plant_scenario(data):
+            return validate_plant_scenario(data, f"{source} [scenario]")
         reference = data.get("reference")
         if isinstance(reference, dict) and isinstance(reference.get("file"), str):
             file = Path(reference["file"])

@@ -42,7 +42,9 @@ _EARLIER_TAIL = (*METRIC_NAMES, "failed", "message")
 
 
 def _header(sweep: Sweep) -> list[str]:
-    return ["run", *sweep.names, *TAIL_COLUMNS]
+    """The results file's columns; a plant scenario's metrics carry its unit
+    (:attr:`Sweep.metric_names`)."""
+    return ["run", *sweep.names, *sweep.metric_names, *TAIL_COLUMNS[len(METRIC_NAMES):]]
 
 
 def _csv_text(rows: Iterable[list]) -> str:

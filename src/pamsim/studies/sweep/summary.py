@@ -6,7 +6,6 @@ from pathlib import Path
 
 import numpy as np
 
-from pamsim.run.batch import METRIC_NAMES
 from pamsim.studies.sweep.spec import Sweep
 from pamsim.studies.sweep.store import SUMMARY_FILE
 
@@ -67,7 +66,8 @@ class SweepSummary:
             text += f"; NRMSE 5/50/95th percentiles {p['5']:.3f} / {p['50']:.3f} / {p['95']:.3f} %"
         if self.best is not None:
             key = self.best["ranked_by"]
-            unit = " %" if key == "nrmse_pct" else " deg"
+            unit = " %" if key == "nrmse_pct" else (
+                " deg" if key == "rmse_deg" else " " + key.removeprefix("rmse").lstrip("_"))
             parameters = self.best["parameters"]
             values = (", ".join(f"{k} = {_short(v)}" for k, v in parameters.items())
                       if len(parameters) <= 3 else f"{SUMMARY_FILE} has its parameters")
@@ -92,12 +92,13 @@ def _read_results(path: Path, sweep: Sweep):
 
 def _best(frame, sweep: Sweep) -> dict | None:
     ok = frame[~frame["failed"]]
-    for key in ("nrmse_pct", "rmse_deg"):
+    names = sweep.metric_names
+    for key in ("nrmse_pct", names[0]):
         ranked = ok[ok[key].notna()]
         if len(ranked):
             row = ranked.loc[ranked[key].idxmin()]
             return {"run": int(row["run"]), "ranked_by": key,
-                    **{m: float(row[m]) for m in METRIC_NAMES},
+                    **{m: float(row[m]) for m in names},
                     "air_use_NL": float(row["air_use_NL"]),
                     "valve_saturation_pct": float(row["valve_saturation_pct"]),
                     "oscillating": _flag(row["oscillating"]),
