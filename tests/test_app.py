@@ -61,7 +61,11 @@ def all_controls(data: dict):
     """``(control, parameter set)`` of every number control the page has."""
     pairs = [(c, model_at(c.path.rsplit(".", 1)[0]))
              for c in plant_controls(data) + law_controls(data)]
+    from pamsim.app.controls import CONTROLLERS as PAGE_CONTROLLERS
+
     for kind, module in SCENARIO_CONTROLLERS.items():
+        if kind not in PAGE_CONTROLLERS:  # written for another plant (the leg's joint PID)
+            continue
         for control in controller_controls(kind, {}):
             tables = control.path.split(".")[1:-1]  # controller.pid.kp_per_rad: ["pid"]
             model = module.PARAMS
@@ -277,9 +281,11 @@ def test_session_never_takes_a_file_name_or_an_unknown_field():
 
 
 def test_every_controller_of_the_engine_is_offered_with_all_its_gains():
-    """The chooser lists every kind a scenario can name; each shows every numeric field."""
-    assert list(CONTROLLERS) == list(SCENARIO_CONTROLLERS)
-    for kind, module in SCENARIO_CONTROLLERS.items():
+    """The chooser lists every kind a knee scenario can name (not the leg's joint PID); each
+    shows every numeric field."""
+    assert list(CONTROLLERS) == [k for k in SCENARIO_CONTROLLERS if k != "pid-joints"]
+    for kind in CONTROLLERS:
+        module = SCENARIO_CONTROLLERS[kind]
         shown = {c.path for c in controller_controls(kind, {})}
         # the fields of the kind's parameter set, walked here from its JSON schema
         schema = module.PARAMS.model_json_schema()
@@ -508,7 +514,8 @@ def test_page_rebuilds_the_gains_for_the_chosen_controller():
     doc = Document()
     page = build_document(doc, base)
     kind = doc.get_model_by_name("controller_kind")
-    assert [value for value, _ in kind.options] == list(SCENARIO_CONTROLLERS)
+    assert [value for value, _ in kind.options] == [k for k in SCENARIO_CONTROLLERS
+                                                    if k != "pid-joints"]  # the leg's
     assert np.all(np.isnan(page.sources["current"].data["command_extensor"]))  # a 5/3 valve
     for name in ("input:disturbances.torque.kind", "input:disturbances.payload.mass_kg",
                  "input:disturbances.supply.pressure_bar_abs",

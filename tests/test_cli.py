@@ -466,9 +466,9 @@ def test_atomic_write_writer_sees_a_temporary_name_in_the_same_folder(tmp_path):
 def test_run_takes_every_controller_a_scenario_can_name(tmp_path, capsys):
     """``pamsim run`` writes its files for each kind (the loop-health check reads the
     output limits a kind has, or the valve's [-1, 1])."""
-    from pamsim.controllers import SCENARIO_CONTROLLERS
+    from pamsim.controllers import controllers_for
 
-    for kind in SCENARIO_CONTROLLERS:
+    for kind in controllers_for("knee"):
         layout = '[plant.valve]\nlayout = "3/3-pair"\n' if kind == "stiffness" else ""
         path = tmp_path / f"{kind}.toml"
         path.write_text(f'[controller]\nkind = "{kind}"\n{layout}[simulation]\n'

@@ -4,7 +4,7 @@ import math
 import numpy as np
 import pytest
 
-from pamsim.controllers import CONTROLLERS, SCENARIO_CONTROLLERS
+from pamsim.controllers import CONTROLLERS, SCENARIO_CONTROLLERS, controllers_for
 from pamsim.controllers.adaptive import AdaptiveParams
 from pamsim.controllers.feedforward import FeedforwardParams
 from pamsim.controllers.inverse import desired_pressures, five_three_command, required_torque
@@ -30,7 +30,7 @@ def test_every_controller_module_follows_the_protocol():
         assert module.KIND == kind
         for name in ("update", "pack", "initial_state", "TUNABLE"):
             assert hasattr(module, name), f"{kind} lacks {name}"
-    for kind, module in SCENARIO_CONTROLLERS.items():
+    for kind, module in controllers_for("knee").items():
         params = module.PARAMS()
         assert params.kind == kind and params.sample_period > 0.0
         scenario = Scenario(controller=params, plant=PAIR if kind == "stiffness" else KneeParams())
@@ -173,7 +173,7 @@ def _high_frequency_share(command, fs=1000.0, above_hz=5.0):
     return math.sqrt(spectrum[frequency > above_hz].sum() / spectrum.sum())
 
 
-@pytest.mark.parametrize("kind", [k for k in SCENARIO_CONTROLLERS if k != "pid"])
+@pytest.mark.parametrize("kind", [k for k in controllers_for("knee") if k != "pid"])
 def test_no_new_controller_inherits_the_pid_ripple(kind):
     """The default PID's lightly damped mode shows as command energy above 5 Hz on the sine."""
     plant = PAIR if kind == "stiffness" else KneeParams()

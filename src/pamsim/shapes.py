@@ -2,7 +2,8 @@
 
 A plant scenario (:mod:`pamsim.scenarios.plant`) gives each coordinate its plant tracks
 one shape, in the unit the plant's spec shows that coordinate in (mm for a lift, deg for
-a joint): ``constant``, ``square``, ``triangle`` or ``sine``, the periodic ones with
+a joint): ``constant``, ``square``, ``triangle`` or ``sine``, or ``gait`` (a column of an
+OpenSim motion file, in degrees), the periodic ones with
 the conventions of the knee's references (:mod:`pamsim.references`): a square is
 ``high`` for the first half period, a triangle rises from ``low`` to ``high`` at half
 period, a sine starts at the middle of ``[low, high]``, rising.
@@ -90,11 +91,46 @@ class SineShape(_Periodic):
         return mid + amp * np.sin(angle), amp * w * np.cos(angle), -amp * w * w * np.sin(angle)
 
 
+class GaitShape(Params):
+    """A column of an OpenSim motion file over a gait cycle, in degrees (the file's unit),
+    for a coordinate shown in degrees: its samples held in turn, as the knee's gait
+    reference holds them (:class:`pamsim.references.GaitReference`), with the rate and
+    acceleration of the periodic spline through them. ``sign = -1`` turns the column's
+    sign (OpenSim's ``knee_angle_r`` is negative in flexion)."""
+
+    kind: Literal["gait"] = quantity("gait", "-", "Reference shape", SOURCE)
+    column: str = quantity("hip_flexion_r", "-", "Column of the motion file",
+                           "the shipped OpenSim normal gait's columns: hip_flexion_r, "
+                           "knee_angle_r, ankle_angle_r (and the left side's)", max_length=200)
+    sign: Literal[1, -1] = quantity(1, "-", "Factor on the column's values (1 or -1)", SOURCE)
+    stride_s: float = quantity(1.1, "s", "Stride period (one gait cycle)",
+                               "an adult's normal walking, about 1.1 s", gt=0.05, le=100.0)
+    file: str | None = quantity(None, "-", "OpenSim .mot file; empty for the shipped normal "
+                                "gait", "OpenSim normal gait (Delp et al. 2007)", max_length=4096)
+
+    @model_validator(mode="after")
+    def _readable(self):
+        self._reference()
+        return self
+
+    def _reference(self):
+        from pamsim.references import GaitReference
+
+        return GaitReference(column=self.column, file=self.file, stride_s=self.stride_s)
+
+    def values(self, t: np.ndarray):
+        """Value [deg], rate [deg/s] and acceleration [deg/s^2] at ``t`` [s]."""
+        reference = self._reference()  # in rad, of minus the column (the knee's flexion)
+        factor = -self.sign * 180.0 / math.pi
+        rate, acceleration = reference.derivatives(t)
+        return factor * reference.sample(t), factor * rate, factor * acceleration
+
+
 #: One coordinate's shape, chosen by its ``kind``.
-Shape = Annotated[Union[ConstantShape, SquareShape, TriangleShape, SineShape],
+Shape = Annotated[Union[ConstantShape, SquareShape, TriangleShape, SineShape, GaitShape],
                   Field(discriminator="kind")]
 #: The kinds of :data:`Shape`.
-SHAPE_KINDS = ("constant", "square", "triangle", "sine")
+SHAPE_KINDS = ("constant", "square", "triangle", "sine", "gait")
 
 
 @dataclass(frozen=True)
@@ -130,5 +166,6 @@ class CoordinateReferences:
         return rows[:, 1], rows[:, 2]
 
 
-__all__ = ["SHAPE_KINDS", "ConstantShape", "CoordinateReferences", "Shape", "SineShape",
+__all__ = ["SHAPE_KINDS", "ConstantShape", "CoordinateReferences", "GaitShape", "Shape",
+           "SineShape",
            "SquareShape", "TriangleShape"]

@@ -22,7 +22,7 @@ from typing import Literal, get_args
 
 from pydantic import BaseModel
 
-from pamsim.controllers import SCENARIO_CONTROLLERS
+from pamsim.controllers import controllers_for
 from pamsim.disturbances import (
     PayloadChange,
     SensorModel,
@@ -388,10 +388,11 @@ def assign(data: dict, path: str, value) -> None:
 
 
 
-#: Every controller a scenario can name, by kind, in the engine's order.
+#: Every controller a knee scenario can name, by kind, in the engine's order (not those
+#: written for another plant, as the leg's joint PID).
 CONTROLLERS = {
     kind: ControllerChoice(
         "pid: PID (derivative on the measurement, filtered, anti-windup)" if kind == "pid"
         else _controller_label(kind, module.PARAMS), module.PARAMS, "controller",
         numeric_fields(module.PARAMS))
-    for kind, module in SCENARIO_CONTROLLERS.items()}
+    for kind, module in controllers_for("knee").items()}

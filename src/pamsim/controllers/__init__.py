@@ -24,6 +24,7 @@ from pydantic import Field
 from pamsim.controllers import (
                                 adaptive,
                                 feedforward,
+                                joint_pid,
                                 pid,
                                 sliding_mode,
                                 stiffness,
@@ -34,9 +35,18 @@ from pamsim.controllers.pid import PID, pid_update
 
 #: Controller modules by kind.
 CONTROLLERS = {m.KIND: m for m in (pid, velocity_ff, feedforward, sliding_mode, adaptive,
-                                    stiffness, table)}
+                                    stiffness, table, joint_pid)}
 #: Controllers a scenario can name (the table is the open loop's).
 SCENARIO_CONTROLLERS = {kind: m for kind, m in CONTROLLERS.items() if kind != table.KIND}
+
+
+
+def controllers_for(plant_kind: str) -> dict:
+    """The controllers a scenario can name that are written for ``plant_kind`` or for any
+    plant (``PLANTS`` None), by kind: ``controllers_for("knee")`` is all but the leg's."""
+    return {kind: m for kind, m in SCENARIO_CONTROLLERS.items()
+            if getattr(m, "PLANTS", None) is None or plant_kind in m.PLANTS}
+
 
 #: A scenario's ``[controller]``: any of them, picked by ``kind`` (``"pid"`` if omitted).
 ControllerParams = Annotated[Union[tuple(m.PARAMS for m in SCENARIO_CONTROLLERS.values())],
@@ -70,5 +80,5 @@ def fit_problem(module, spec) -> str | None:
     return None
 
 
-__all__ = ["CONTROLLERS", "ControllerParams", "PID", "SCENARIO_CONTROLLERS", "fit_problem",
-           "pid_update"]
+__all__ = ["CONTROLLERS", "ControllerParams", "PID", "SCENARIO_CONTROLLERS", "controllers_for",
+           "fit_problem", "pid_update"]

@@ -197,15 +197,16 @@ def tracking_metrics_into(reference, states, code, out):
     the plant's display unit (``TRACKED_SCALES`` times SI: degrees for the knee).
     With one coordinate (the knee) ``out`` holds its metrics, Table II's; with more,
     their aggregate: the root mean square of the RMSEs, the largest maximum error and
-    the mean NRMSE. NaN for a failed run (``code != 0``), and NRMSE NaN for a constant
-    reference; callers report both explicitly.
+    the mean NRMSE of the coordinates whose reference moves (a locked joint's constant
+    reference has none). NaN for a failed run (``code != 0``), and NRMSE NaN when no
+    reference moves; callers report both explicitly.
     """
     if code != 0:
         out[:] = np.nan
         return
     m = reference.shape[0]
     n_tracked = len(TRACKED_STATES)
-    squares, largest, nrmse_sum = 0.0, 0.0, 0.0
+    squares, largest, nrmse_sum, moving = 0.0, 0.0, 0.0, 0
     for c in range(n_tracked):
         state, scale, column = TRACKED_STATES[c], TRACKED_SCALES[c], 3 * c
         total, worst = 0.0, 0.0
@@ -222,10 +223,12 @@ def tracking_metrics_into(reference, states, code, out):
             return
         squares += (scale * rms) ** 2
         largest = max(largest, scale * worst)
-        nrmse_sum += nrmse
+        if high > low:
+            nrmse_sum += nrmse
+            moving += 1
     out[0] = math.sqrt(squares / n_tracked)
     out[1] = largest
-    out[2] = nrmse_sum / n_tracked
+    out[2] = nrmse_sum / moving if moving else np.nan
 
 
 @njit(cache=True, nogil=True, error_model="numpy")

@@ -22,9 +22,12 @@ from pamsim import extensions
 
 #: The entry-point group an installed package registers its plants in.
 ENTRY_POINT_GROUP = "pamsim.plants"
+#: pamsim's own plants that a plant scenario names, by kind.
+BUILTIN_PLANTS = {"leg": "pamsim.params.leg:LegParams"}
 #: What the message on an unknown plant kind says of pamsim's own plants.
-BUILTIN = ("pamsim's own plants are the paper's knee (a scenario whose [plant] table has no "
-           "kind) and the single-muscle rig (a rig scenario, `pamsim rig`)")
+BUILTIN = ("pamsim's own plants are the leg (kind = \"leg\"), the paper's knee (a scenario "
+           "whose [plant] table has no kind) and the single-muscle rig (a rig scenario, "
+           "`pamsim rig`)")
 
 
 def registered() -> dict[str, metadata.EntryPoint]:
@@ -41,13 +44,18 @@ def params_class(kind: str) -> type:
         If ``kind`` is neither registered nor an import path, cannot be imported, or
         does not name a plant's parameter set; the message says which and why.
     """
+    if kind in BUILTIN_PLANTS:
+        return extensions.load_path(kind, BUILTIN_PLANTS[kind], "", "plant")
     return extensions.params_class(kind, group=ENTRY_POINT_GROUP, what="plant",
                                    module_attribute="PLANT_MODULE", builtin=BUILTIN)
 
 
 def kind_text(params) -> str:
-    """The ``kind`` a file writes for a plant parameter set: the name a package registers
-    it under, or its class's import path."""
+    """The ``kind`` a file writes for a plant parameter set: pamsim's name for its own, the
+    name a package registers it under, or its class's import path."""
+    for name, path in BUILTIN_PLANTS.items():
+        if f"{type(params).__module__}:{type(params).__qualname__}" == path:
+            return name
     return extensions.kind_text(type(params), ENTRY_POINT_GROUP, params_class)
 
 

@@ -64,8 +64,8 @@ class PlantMetrics:
 
     ``coordinates`` holds each coordinate's :class:`CoordinateMetrics` by name. The
     aggregate is the batch engine's (:func:`pamsim.engine.loop.tracking_metrics_into`):
-    ``nrmse_pct`` the mean of the coordinates' NRMSEs (None when one has a constant
-    reference), ``rmse`` the root mean square of their RMSEs and ``max_abs_error`` the
+    ``nrmse_pct`` the mean of the NRMSEs of the coordinates whose reference moves (a
+    locked joint's constant reference has none; None when none moves), ``rmse`` the root mean square of their RMSEs and ``max_abs_error`` the
     largest, both in ``unit``, the coordinates' common display unit (None when their
     units differ: then only the NRMSE aggregates them meaningfully). A plant that tracks
     one coordinate has that coordinate's metrics as its aggregate.
@@ -214,11 +214,11 @@ class SimulationResult:
             one = values[0]
             return PlantMetrics(per, one.rmse, one.max_abs_error, one.nrmse_pct, one.unit)
         units = {m.unit for m in values}
-        nrmse = [m.nrmse_pct for m in values]
+        nrmse = [m.nrmse_pct for m in values if m.nrmse_pct is not None]
         return PlantMetrics(
             per, float(np.sqrt(np.mean([m.rmse ** 2 for m in values]))),
             max(m.max_abs_error for m in values),
-            None if None in nrmse else float(np.mean(nrmse)),
+            float(np.mean(nrmse)) if nrmse else None,
             units.pop() if len(units) == 1 else None)
 
     def to_pandas(self):

@@ -57,20 +57,22 @@ class SimulationError(RuntimeError):
         The state at that time, by name (SI).
     """
 
-    def __init__(self, reason: str, time: float, state: dict):
+    def __init__(self, reason: str, time: float, state: dict, units: dict | None = None):
         self.reason, self.time, self.state = reason, time, state
-        shown = ", ".join(_format_state(name, value) for name, value in state.items())
+        units = dict(zip(STATE_NAMES, STATE_UNITS)) if units is None else units
+        shown = ", ".join(_format_state(name, value, units.get(name, ""))
+                          for name, value in state.items())
         super().__init__(f"simulation failed at t = {time:.6g} s: {reason}. State: {shown}")
 
 
-def _format_state(name: str, value: float) -> str:
-    if name == "theta":
-        return f"theta = {math.degrees(value):.4g} deg"
-    if name == "omega":
-        return f"omega = {math.degrees(value):.4g} deg/s"
-    if name.startswith("p_"):
+def _format_state(name: str, value: float, unit: str) -> str:
+    """A state for a message, in the unit people read: angles in deg, pressures in bar."""
+    if unit == "rad":
+        return f"{name} = {math.degrees(value):.4g} deg"
+    if unit == "rad/s":
+        return f"{name} = {math.degrees(value):.4g} deg/s"
+    if unit == "Pa" and name.startswith("p"):
         return f"{name} = {value / BAR:.5g} bar (absolute)"
-    unit = dict(zip(STATE_NAMES, STATE_UNITS)).get(name, "")
     return f"{name} = {value:.4g} {unit}".rstrip()
 
 
@@ -426,7 +428,7 @@ def run_prepared(run: PreparedRun, method: str | ButcherTableau = "rk4", *,
             commands)
         if code:
             raise SimulationError(spec.failures[code], t_end,
-                                  dict(zip(spec.state_names, states[-1])))
+                                  dict(zip(spec.state_names, states[-1])), spec.units())
         stats = {"method": tableau.name, "time_step_s": float(run.dts.max()) if m else 0.0,
                  "steps": int(steps), "rhs_evaluations": int(steps) * tableau.stages}
     elif engine == "reference":
@@ -440,7 +442,7 @@ def run_prepared(run: PreparedRun, method: str | ButcherTableau = "rk4", *,
             pressure_margin=run.pressure_margin)
         if code:
             raise SimulationError(spec.failures[code], t_fail,
-                                  dict(zip(spec.state_names, x_fail)))
+                                  dict(zip(spec.state_names, x_fail)), spec.units())
         stats = {"method": ivp_method, "rtol": rtol, "rhs_evaluations": nfev}
     else:
         raise ValueError(f"engine must be 'compiled' or 'reference'; got {engine!r}")

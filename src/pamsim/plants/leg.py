@@ -1,0 +1,479 @@
+"""A leg of PAM pairs: hip, knee and ankle, with mono- and bi-articular muscles.
+
+The mechanics are the planar chain of :mod:`pamsim.laws.chain` (thigh, shank, foot
+hanging from a fixed hip); each joint is free or locked (held at its start angle), with
+viscous friction and a one-sided spring-damper at each end of its range. Up to
+:data:`~pamsim.params.leg.MAX_PAIRS` muscle pairs drive it, each on one 5/3 valve; a
+muscle spans one or two joints on pulleys, its contraction
+
+    ``eps = eps0 + sum_j r_j (q_j - q_neutral_j) / l0``
+
+(``r_j`` its signed moment arm at joint j), its tension (paper Eqs. 2-3, or any static
+law the muscle names) turning joint j by ``r_j F``. Every muscle's pressure follows the
+chamber law (paper Eq. 6) with its braid volume (Eqs. 8-13), every valve path the
+orifice law (Eqs. 4-5) or ISO 6358, exactly as the knee's (:mod:`pamsim.plants.knee`):
+with hip and ankle locked and one pair on the knee, the leg is that knee.
+
+State (flat float64 vector, SI; pair k is the k-th of ``LegParams.pairs``, its muscles
+``a`` (filled by a positive command) and ``b``)::
+
+    q_hip, q_knee, q_ankle            joint angles [rad]
+    qd_hip, qd_knee, qd_ankle         joint rates [rad/s]
+    p_0a, p_0b, ..., p_3a, p_3b       absolute muscle pressures [Pa]
+    air_0a, ..., air_3b               net air mass into each muscle since t = 0 [kg]
+    valve_0 .. valve_3                lagged spool openings [-] (held at 0 for an ideal valve)
+
+Slots of pairs a leg does not have hold still (no flow, no torque). Commands: one per
+pair's valve, in [-1, 1]. Measurements: the joint angles and rates and the pressures.
+Tracked coordinates: the three joint angles, shown in degrees.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from pamsim.laws.chain import bias_into, mass_matrix_into
+from pamsim.laws.chamber import pressure_rate
+from pamsim.laws.flow import flow_constants, orifice_mass_flow_from_constants
+from pamsim.laws.geometry import volume_from_coefficients, volume_rate_from_coefficients
+from pamsim.laws.iso6358 import iso6358_mass_flow
+from pamsim.laws.valve import dead_band_opening, valve_areas
+from pamsim.params.knee import PneumaticParams, ValveParams
+from pamsim.params.leg import JOINTS, MAX_PAIRS, LegJointParams, LegMuscleParams, LegParams
+from pamsim.plants import muscle as muscle_block
+from pamsim.plants.layout import Layout
+from pamsim.plants.spec import PlantSpec, Tracked, signals
+
+KIND = "leg"
+N_JOINTS = 3
+N_MUSCLES = 2 * MAX_PAIRS
+MUSCLE_NAMES = tuple(f"{k}{side}" for k in range(MAX_PAIRS) for side in "ab")
+STATE_NAMES = (tuple(f"q_{j}" for j in JOINTS) + tuple(f"qd_{j}" for j in JOINTS)
+               + tuple(f"p_{m}" for m in MUSCLE_NAMES) + tuple(f"air_{m}" for m in MUSCLE_NAMES)
+               + tuple(f"valve_{k}" for k in range(MAX_PAIRS)))
+STATE_UNITS = ("rad",) * 3 + ("rad/s",) * 3 + ("Pa",) * N_MUSCLES + ("kg",) * N_MUSCLES + (
+    "-",) * MAX_PAIRS
+Q, QD, P0, AIR0, VALVE0 = 0, 3, 6, 6 + N_MUSCLES, 6 + 2 * N_MUSCLES
+N_STATES = len(STATE_NAMES)
+N_INPUTS = MAX_PAIRS
+N_MEASUREMENTS = 6 + N_MUSCLES
+#: The foot's angle in the chain at ankle angle 0: at right angles to the shank, forward.
+FOOT_OFFSET = 0.5 * math.pi
+
+MUSCLE = muscle_block.MUSCLE
+ATTACH = Layout.of(LegMuscleParams)
+JOINT = Layout.of(LegJointParams, derived=(("locked_flag", "-", "1 for a locked joint"),))
+VALVE_BLOCK = Layout.of(ValveParams, derived=(
+    ("flow_gain", "s/m", "C sqrt(2 / (R T)) of the orifice law"),
+    ("active", "-", "1 for a pair the leg has, 0 for an empty slot")))
+PNEUMATICS = Layout.of(PneumaticParams)
+_blocks = {}
+for _m in MUSCLE_NAMES:
+    _blocks[f"muscle_{_m}"] = MUSCLE
+    _blocks[f"attach_{_m}"] = ATTACH
+for _k in range(MAX_PAIRS):
+    _blocks[f"valve_{_k}"] = VALVE_BLOCK
+for _j in JOINTS:
+    _blocks[_j] = JOINT
+_blocks["pneumatics"] = PNEUMATICS
+#: The leg's packed vector.
+LAYOUT = Layout.compose(_blocks, derived=(
+    *((f"{what}_{s}", unit, f"{what} of the {s}") for what, unit in (
+        ("length", "m"), ("mass", "kg"), ("com", "m"), ("inertia", "kg m^2"))
+      for s in ("thigh", "shank", "foot")),
+    ("gravity", "m/s^2", "gravitational acceleration"),
+    ("r_crit", "-", "critical pressure ratio of the orifice"),
+    ("psi_choked", "-", "orifice flow function when choked"),
+    ("psi_laminar", "-", "orifice flow function at the laminar ratio"),
+    ("pressure_limit", "Pa", "supply pressure: a muscle above it (with the margin) is a "
+     "failure"),
+    ("n_pairs", "-", "number of muscle pairs")))
+N_PARAMS = len(LAYOUT)
+
+MUSCLE_BASES = tuple(LAYOUT.offset(f"muscle_{m}") for m in MUSCLE_NAMES)
+ATTACH_BASES = tuple(LAYOUT.offset(f"attach_{m}") for m in MUSCLE_NAMES)
+VALVE_BASES = tuple(LAYOUT.offset(f"valve_{k}") for k in range(MAX_PAIRS))
+JOINT_BASES = tuple(LAYOUT.offset(j) for j in JOINTS)
+ARM_HIP, ARM_KNEE, ARM_ANKLE, EPS0 = ATTACH.get("arm_hip", "arm_knee", "arm_ankle",
+                                                 "initial_contraction")
+LOW, HIGH, NEUTRAL, VISCOUS, STOP_K, STOP_D, LOCKED = JOINT.get(
+    "low", "high", "neutral", "viscous_Nms", "stop_stiffness_Nm", "stop_damping_Nms",
+    "locked_flag")
+(MAX_AREA, DISCHARGE, FLOW_LAW, SONIC_CONDUCTANCE, CRITICAL_RATIO, SUBSONIC_EXPONENT,
+ TIME_CONSTANT, DEAD_BAND, FLOW_GAIN, ACTIVE) = VALVE_BLOCK.get(
+    "max_area", "discharge_coefficient", "flow_law", "sonic_conductance", "critical_ratio",
+    "subsonic_exponent", "time_constant", "dead_band", "flow_gain", "active")
+ISO6358_LAW = VALVE_BLOCK.choice("flow_law", "iso6358")
+P_SUPPLY, P_ATM, TEMPERATURE, GAS_CONSTANT, GAMMA, POLYTROPIC, LAMINAR_RATIO = LAYOUT.get(
+    "pneumatics.supply_pressure", "pneumatics.atmospheric_pressure", "pneumatics.temperature_K",
+    "pneumatics.gas_constant_J_kgK", "pneumatics.heat_capacity_ratio",
+    "pneumatics.polytropic_index", "pneumatics.laminar_ratio")
+LENGTHS = LAYOUT["length_thigh"]
+MASSES = LAYOUT["mass_thigh"]
+COMS = LAYOUT["com_thigh"]
+INERTIAS = LAYOUT["inertia_thigh"]
+GRAVITY, R_CRIT, PSI_CHOKED, PSI_LAMINAR, PRESSURE_LIMIT, N_PAIRS = LAYOUT.get(
+    "gravity", "r_crit", "psi_choked", "psi_laminar", "pressure_limit", "n_pairs")
+REST_LENGTH, VOLUME_SCALE, COS2 = MUSCLE.get("rest_length", "volume_scale", "cos2")
+
+
+def pack(leg: LegParams) -> np.ndarray:
+    """Flatten a :class:`~pamsim.params.leg.LegParams` into the kernel's SI vector."""
+    p = np.zeros(N_PARAMS)
+    for k, pair in enumerate(leg.pairs):
+        for side, muscle in (("a", pair.a), ("b", pair.b)):
+            name = f"{k}{side}"
+            MUSCLE.fill(p, muscle.muscle, LAYOUT.offset(f"muscle_{name}"))
+            ATTACH.fill(p, muscle, LAYOUT.offset(f"attach_{name}"))
+        VALVE_BLOCK.fill(p, pair.valve, VALVE_BASES[k])
+        p[VALVE_BASES[k] + ACTIVE] = 1.0
+    for k in range(len(leg.pairs), MAX_PAIRS):  # empty slots: a valid muscle that never moves
+        for side in "ab":
+            base = LAYOUT.offset(f"muscle_{k}{side}")
+            MUSCLE.fill(p, leg.pairs[0].a.muscle, base)
+            p[LAYOUT.offset(f"attach_{k}{side}") + EPS0] = leg.pairs[0].a.initial_contraction
+    for j, joint in zip(JOINTS, leg.joints):
+        JOINT.fill(p, joint, LAYOUT.offset(j))
+        p[LAYOUT.offset(j) + LOCKED] = float(joint.locked)
+    PNEUMATICS.fill(p, leg.pneumatics, LAYOUT.offset("pneumatics"))
+    lengths, masses, coms, inertias = leg.segment_values()
+    p[LENGTHS:LENGTHS + 3], p[MASSES:MASSES + 3] = lengths, masses
+    p[COMS:COMS + 3], p[INERTIAS:INERTIAS + 3] = coms, inertias
+    p[GRAVITY] = leg.gravity_m_s2
+    p[N_PAIRS] = len(leg.pairs)
+    derive(p)
+    return p
+
+
+def derive(p: np.ndarray) -> None:
+    """Fill the derived slots from the independent ones (in place)."""
+    for base in MUSCLE_BASES:
+        muscle_block.derive_muscle(p, base)
+    for base in VALVE_BASES:
+        p[base + FLOW_GAIN] = p[base + DISCHARGE] * math.sqrt(
+            2.0 / (p[GAS_CONSTANT] * p[TEMPERATURE]))
+    p[R_CRIT], p[PSI_CHOKED], p[PSI_LAMINAR] = flow_constants(p[GAMMA], p[LAMINAR_RATIO])
+    p[PRESSURE_LIMIT] = p[P_SUPPLY]
+
+
+def n_commands(p) -> int:
+    """One valve command per pair."""
+    return int(p[N_PAIRS])
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def inputs_of(applied):
+    """The four valves' commands as the plant's input tuple."""
+    return (applied[0], applied[1], applied[2], applied[3])
+
+
+@njit(cache=True, error_model="numpy")
+def muscle_kinematics(p, m, q, qd):
+    """``(eps, eps_rate)`` of muscle slot ``m`` at joint angles ``q`` and rates ``qd``."""
+    a = ATTACH_BASES[m]
+    length = p[MUSCLE_BASES[m] + REST_LENGTH]
+    travel = 0.0
+    travel_rate = 0.0
+    for j in range(N_JOINTS):
+        arm = p[a + ARM_HIP + j]
+        if arm != 0.0:
+            travel += arm * (q[j] - p[JOINT_BASES[j] + NEUTRAL])
+            travel_rate += arm * qd[j]
+    return p[a + EPS0] + travel / length, travel_rate / length
+
+
+@njit(cache=True, error_model="numpy")
+def joint_torques_into(x, p, tau):
+    """The joints' torques from muscles, friction and end stops [N m] into ``tau``."""
+    q, qd = x[Q:Q + N_JOINTS], x[QD:QD + N_JOINTS]
+    for j in range(N_JOINTS):
+        jb = JOINT_BASES[j]
+        torque = -p[jb + VISCOUS] * qd[j]
+        if q[j] > p[jb + HIGH]:
+            torque -= p[jb + STOP_K] * (q[j] - p[jb + HIGH]) + p[jb + STOP_D] * qd[j]
+        elif q[j] < p[jb + LOW]:
+            torque -= p[jb + STOP_K] * (q[j] - p[jb + LOW]) + p[jb + STOP_D] * qd[j]
+        tau[j] = torque
+    n_active = 2 * int(p[N_PAIRS])
+    for m in range(n_active):
+        eps, rate = muscle_kinematics(p, m, q, qd)
+        force = muscle_block.muscle_force(p, MUSCLE_BASES[m], x[P0 + m] - p[P_ATM], eps, rate)
+        a = ATTACH_BASES[m]
+        for j in range(N_JOINTS):
+            arm = p[a + ARM_HIP + j]
+            if arm != 0.0:
+                tau[j] += arm * force
+
+
+@njit(cache=True, error_model="numpy")
+def accelerations_into(x, p, tau, qdd):
+    """Joint accelerations from the torques: ``M q'' = tau - h`` with locked joints held."""
+    q = np.empty(N_JOINTS)
+    for j in range(N_JOINTS):
+        q[j] = x[Q + j]
+    q[2] += FOOT_OFFSET
+    qd = x[QD:QD + N_JOINTS]
+    lengths, masses = p[LENGTHS:LENGTHS + 3], p[MASSES:MASSES + 3]
+    coms, inertias = p[COMS:COMS + 3], p[INERTIAS:INERTIAS + 3]
+    M = np.empty((N_JOINTS, N_JOINTS))
+    h = np.empty(N_JOINTS)
+    mass_matrix_into(q, lengths, masses, coms, inertias, M)
+    bias_into(q, qd, lengths, masses, coms, inertias, p[GRAVITY], h)
+    b = np.empty(N_JOINTS)
+    for j in range(N_JOINTS):
+        b[j] = tau[j] - h[j]
+    for j in range(N_JOINTS):
+        if p[JOINT_BASES[j] + LOCKED] != 0.0:
+            for k in range(N_JOINTS):
+                M[j, k] = 0.0
+                M[k, j] = 0.0
+            M[j, j] = 1.0
+            b[j] = 0.0
+    # Gaussian elimination without pivoting: M is symmetric positive definite
+    for i in range(N_JOINTS):
+        for r in range(i + 1, N_JOINTS):
+            f = M[r, i] / M[i, i]
+            if f != 0.0:
+                for c in range(i, N_JOINTS):
+                    M[r, c] -= f * M[i, c]
+                b[r] -= f * b[i]
+    for i in range(N_JOINTS - 1, -1, -1):
+        total = b[i]
+        for c in range(i + 1, N_JOINTS):
+            total -= M[i, c] * qdd[c]
+        qdd[i] = total / M[i, i]
+
+
+@njit(cache=True, error_model="numpy")
+def pair_flows(x, u, p, k):
+    """Net mass flows into pair ``k``'s muscles through its 5/3 valve [kg/s]."""
+    vb = VALVE_BASES[k]
+    opening = x[VALVE0 + k] if p[vb + TIME_CONSTANT] > 0.0 else u[k]
+    if p[vb + DEAD_BAND] > 0.0:
+        opening = dead_band_opening(opening, p[vb + DEAD_BAND])
+    s1, e1, s2, e2 = valve_areas(opening, 1.0)
+    pa, pb = x[P0 + 2 * k], x[P0 + 2 * k + 1]
+    if p[vb + FLOW_LAW] == ISO6358_LAW:
+        c = p[vb + SONIC_CONDUCTANCE]
+        args = (p[vb + CRITICAL_RATIO], p[LAMINAR_RATIO], p[TEMPERATURE],
+                p[vb + SUBSONIC_EXPONENT])
+        return (iso6358_mass_flow(p[P_SUPPLY], pa, s1 * c, *args)
+                + iso6358_mass_flow(p[P_ATM], pa, e1 * c, *args),
+                iso6358_mass_flow(p[P_SUPPLY], pb, s2 * c, *args)
+                + iso6358_mass_flow(p[P_ATM], pb, e2 * c, *args))
+    area = p[vb + MAX_AREA]
+    args = (p[vb + FLOW_GAIN], p[GAMMA], p[LAMINAR_RATIO], p[R_CRIT], p[PSI_CHOKED],
+            p[PSI_LAMINAR])
+    return (orifice_mass_flow_from_constants(p[P_SUPPLY], pa, s1 * area, *args)
+            + orifice_mass_flow_from_constants(p[P_ATM], pa, e1 * area, *args),
+            orifice_mass_flow_from_constants(p[P_SUPPLY], pb, s2 * area, *args)
+            + orifice_mass_flow_from_constants(p[P_ATM], pb, e2 * area, *args))
+
+
+@njit(cache=True, error_model="numpy")
+def rhs_into(t, x, u, p, dx):
+    """Right-hand side of the leg, written into ``dx`` (see the module docstring)."""
+    tau = np.empty(N_JOINTS)
+    qdd = np.empty(N_JOINTS)
+    joint_torques_into(x, p, tau)
+    accelerations_into(x, p, tau, qdd)
+    for j in range(N_JOINTS):
+        dx[Q + j] = x[QD + j]
+        dx[QD + j] = qdd[j]
+    for i in range(P0, N_STATES):
+        dx[i] = 0.0
+    q, qd = x[Q:Q + N_JOINTS], x[QD:QD + N_JOINTS]
+    gas = (p[GAS_CONSTANT], p[TEMPERATURE], p[POLYTROPIC])
+    for k in range(int(p[N_PAIRS])):
+        flows = pair_flows(x, u, p, k)
+        for side in range(2):
+            m = 2 * k + side
+            base = MUSCLE_BASES[m]
+            eps, rate = muscle_kinematics(p, m, q, qd)
+            geo = (p[base + VOLUME_SCALE], p[base + COS2], p[base + REST_LENGTH])
+            dx[P0 + m] = pressure_rate(x[P0 + m], volume_from_coefficients(eps, *geo),
+                                       volume_rate_from_coefficients(eps, rate, *geo),
+                                       flows[side], *gas)
+            dx[AIR0 + m] = flows[side]
+        tc = p[VALVE_BASES[k] + TIME_CONSTANT]
+        if tc > 0.0:
+            dx[VALVE0 + k] = (min(max(u[k], -1.0), 1.0) - x[VALVE0 + k]) / tc
+
+
+@njit(cache=True, error_model="numpy")
+def measure_into(x, p, y):
+    """Angles, rates and pressures: what the controllers' sensors read."""
+    for i in range(N_MEASUREMENTS):
+        y[i] = x[i]
+
+
+@njit(cache=True, error_model="numpy")
+def constrain(x, p):
+    """Nothing: locked joints are held by their zero acceleration."""
+
+
+@njit(cache=True, error_model="numpy")
+def check_state(x, p, margin):
+    """0 for a valid state, else a key of :data:`FAILURES`."""
+    for i in range(N_STATES):
+        if not math.isfinite(x[i]):
+            return 1
+    q, qd = x[Q:Q + N_JOINTS], x[QD:QD + N_JOINTS]
+    for m in range(2 * int(p[N_PAIRS])):
+        if x[P0 + m] <= 0.0 or x[P0 + m] > p[PRESSURE_LIMIT] * (1.0 + margin):
+            return 2
+        eps, _ = muscle_kinematics(p, m, q, qd)
+        if eps < 0.0:
+            return 3
+    return 0
+
+
+FAILURES = {
+    1: "a state became NaN or infinite",
+    2: "a muscle pressure left the range (0, supply pressure x (1 + pressure_margin)]",
+    3: "a muscle was stretched beyond its rest length (contraction < 0), where its force law "
+       "does not hold: a joint left the range its muscles' contractions allow",
+}
+
+
+def state_scale(p) -> np.ndarray:
+    """Typical magnitudes of the states, for the reference path's tolerances."""
+    return np.array([1e-2] * 3 + [1e-1] * 3 + [p[P_ATM]] * N_MUSCLES + [1e-6] * N_MUSCLES
+                    + [1e-2] * MAX_PAIRS)
+
+
+OUTPUT_NAMES = (tuple(f"eps_{m}" for m in MUSCLE_NAMES) + tuple(f"force_{m}" for m in MUSCLE_NAMES)
+                + tuple(f"torque_{j}" for j in JOINTS))
+OUTPUT_UNITS = ("-",) * N_MUSCLES + ("N",) * N_MUSCLES + ("N m",) * N_JOINTS
+
+
+@njit(cache=True, error_model="numpy")
+def outputs_into(x, u, p, y):
+    """Contractions, tensions and the joints' torques (muscles, friction, stops)."""
+    q, qd = x[Q:Q + N_JOINTS], x[QD:QD + N_JOINTS]
+    for m in range(N_MUSCLES):
+        eps, rate = muscle_kinematics(p, m, q, qd)
+        y[m] = eps
+        y[N_MUSCLES + m] = (muscle_block.muscle_force(p, MUSCLE_BASES[m], x[P0 + m] - p[P_ATM],
+                                                      eps, rate)
+                            if m < 2 * int(p[N_PAIRS]) else 0.0)
+    tau = np.empty(N_JOINTS)
+    joint_torques_into(x, p, tau)
+    for j in range(N_JOINTS):
+        y[2 * N_MUSCLES + j] = tau[j]
+
+
+@njit(cache=True, error_model="numpy")
+def _outputs_along(states, commands, p, out):
+    u = np.zeros(MAX_PAIRS)
+    for i in range(states.shape[0]):
+        outputs_into(states[i], u, p, out[i])
+
+
+def outputs_along(states, commands, p) -> np.ndarray:
+    """The outputs at every sample, shape (n, len(OUTPUT_NAMES))."""
+    out = np.empty((states.shape[0], len(OUTPUT_NAMES)))
+    _outputs_along(np.ascontiguousarray(states), commands, p, out)
+    return out
+
+
+def static_torques(p: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """The muscles' (and stops') torques at rest in state ``x`` [N m]."""
+    tau = np.empty(N_JOINTS)
+    rest = x.copy()
+    rest[QD:QD + N_JOINTS] = 0.0
+    joint_torques_into(rest, p, tau)
+    return tau
+
+
+def gravity_torques(p: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """The torques that hold the chain at rest at ``q`` against gravity [N m]."""
+    chain_q = np.array(q, dtype=np.float64)
+    chain_q[2] += FOOT_OFFSET
+    h = np.empty(N_JOINTS)
+    bias_into(chain_q, np.zeros(N_JOINTS), p[LENGTHS:LENGTHS + 3], p[MASSES:MASSES + 3],
+              p[COMS:COMS + 3], p[INERTIAS:INERTIAS + 3], p[GRAVITY], h)
+    return h
+
+
+def start_state(params: LegParams, p: np.ndarray, values) -> np.ndarray:
+    """At rest at the joint angles ``values`` [rad]: each pair at a mean gauge pressure of
+    half the supply's, its pressure difference chosen so that the muscles hold the leg
+    against gravity at every free joint (the least-squares difference of smallest norm
+    when pairs outnumber the free joints, as with a bi-articular pair).
+
+    Raises
+    ------
+    ValueError
+        If a muscle is stretched or slack there, or no pressures within [0, supply] hold
+        the leg.
+    """
+    q = np.asarray(values, dtype=np.float64).reshape(N_JOINTS)
+    x = np.zeros(N_STATES)
+    x[Q:Q + N_JOINTS] = q
+    n = int(p[N_PAIRS])
+    shown = ", ".join(f"{j} {math.degrees(v):.4g} deg" for j, v in zip(JOINTS, q))
+    for m in range(2 * n):
+        eps, _ = muscle_kinematics(p, m, q, np.zeros(N_JOINTS))
+        pair, side = params.pairs[m // 2], "ab"[m % 2]
+        slack = getattr(pair, side).muscle.slack_contraction
+        if not 0.0 <= eps < slack:
+            raise ValueError(f"cannot start at rest at {shown}: muscle {side} of pair "
+                             f"{pair.name!r} would be at contraction {eps:.4f}, outside [0, "
+                             f"{slack:.4f}) where it can pull")
+    gauge = p[P_SUPPLY] - p[P_ATM]
+    mean = 0.5 * gauge
+    free = [j for j in range(N_JOINTS) if p[JOINT_BASES[j] + LOCKED] == 0.0]
+    needed = gravity_torques(p, q)[free]
+
+    def residual(delta):
+        for k in range(n):
+            x[P0 + 2 * k] = p[P_ATM] + mean + delta[k]
+            x[P0 + 2 * k + 1] = p[P_ATM] + mean - delta[k]
+        return static_torques(p, x)[free] - needed
+
+    delta = np.zeros(n)
+    if free:
+        for _ in range(30):  # Gauss-Newton, minimum-norm steps (exact in one for linear laws)
+            r = residual(delta)
+            step = 1e-3 * gauge
+            jac = np.empty((len(free), n))
+            for k in range(n):
+                probe = delta.copy()
+                probe[k] += step
+                jac[:, k] = (residual(probe) - r) / step
+            change = np.linalg.lstsq(jac, -r, rcond=None)[0]
+            delta = delta + change
+            if np.max(np.abs(change)) < 1e-9 * gauge:
+                break
+        r = residual(delta)
+        if np.max(np.abs(r)) > 1e-6 * max(1.0, float(np.max(np.abs(needed)))):
+            raise ValueError(f"cannot start at rest at {shown}: the muscle pairs cannot hold "
+                             f"the leg there (torque left over {np.abs(r).max():.3g} N m)")
+    residual(delta)
+    for k in range(n):
+        if abs(delta[k]) > mean:
+            raise ValueError(
+                f"cannot start at rest at {shown}: pair {params.pairs[k].name!r} would need "
+                f"{(mean + delta[k]) / 1e5:.3g} and {(mean - delta[k]) / 1e5:.3g} bar (gauge), "
+                f"outside [0, {gauge / 1e5:.3g}] bar")
+    for m in range(2 * n, N_MUSCLES):
+        x[P0 + m] = p[P_ATM]
+    return x
+
+
+SPEC = PlantSpec(
+    kind=KIND, module=__name__,
+    states=signals(STATE_NAMES, STATE_UNITS),
+    commands=signals(tuple(f"command_{k}" for k in range(MAX_PAIRS)), ("-",) * MAX_PAIRS),
+    measurements=signals(STATE_NAMES[:N_MEASUREMENTS], STATE_UNITS[:N_MEASUREMENTS]),
+    tracked=tuple(Tracked(f"q_{j}", Q + c, "deg", 180.0 / math.pi, (3 * c, 3 * c + 1, 3 * c + 2))
+                  for c, j in enumerate(JOINTS)),
+    outputs=signals(OUTPUT_NAMES, OUTPUT_UNITS),
+    failures=FAILURES, layout=LAYOUT,
+    description="a planar leg (hip, knee, ankle) driven by pairs of mono- and bi-articular "
+                "muscles on 5/3 valves")
+TRACKED_STATES, TRACKED_SCALES = SPEC.tracked_states, SPEC.tracked_scales
+N_REFERENCE = SPEC.n_reference_columns

@@ -1,0 +1,169 @@
+"""The leg: its mechanics against MuJoCo, its pneumatics against the knee, its rest state,
+the joint PID's allocation by hand, and the shipped gait scenario."""
+import json
+import math
+
+import numpy as np
+import pytest
+
+from pamsim.params.leg import (
+    LegJointParams,
+    LegMuscleParams,
+    LegPairParams,
+    LegParams,
+    SegmentParams,
+)
+from pamsim.plants import leg
+
+FREE = dict(viscous_Nms=0.0, low_deg=-180.0, high_deg=180.0)
+SHAPES_TO_THE_KNEE = {  # pamsim's Table II references as shapes of the leg's knee angle [deg]
+    "square": {"kind": "square", "low": -30.0, "high": 30.0, "period_s": 2.0},
+    "triangle": {"kind": "triangle", "low": 0.0, "high": 30.0, "period_s": 2.0},
+    "sine": {"kind": "sine", "low": -30.0, "high": 30.0, "period_s": 2.0},
+    "gait": {"kind": "gait", "column": "knee_angle_r", "sign": -1, "stride_s": 1.1},
+}
+
+
+def knee_as_leg():
+    """The paper's knee as a leg: hip and ankle locked, a massless foot, the knee's shank
+    (its inertia about the knee m l^2 / 3) and one pair on a 40 mm pulley."""
+    from pamsim import KneeParams
+
+    j = KneeParams().joint
+    muscle = dict(initial_contraction=j.initial_contraction)
+    return LegParams(
+        thigh=SegmentParams(mass_kg=5.0, length_m=0.4, com_fraction=0.5, inertia_kgm2=0.1),
+        shank=SegmentParams(mass_kg=j.shank_mass_kg, length_m=j.shank_length_m,
+                            com_fraction=0.5,
+                            inertia_kgm2=j.shank_mass_kg * j.shank_length_m ** 2 / 12.0),
+        foot=SegmentParams(mass_kg=0.0, length_m=0.1, com_fraction=0.5, inertia_kgm2=0.0),
+        hip=LegJointParams(locked=True, **FREE), knee=LegJointParams(**FREE),
+        ankle=LegJointParams(locked=True, **FREE),
+        pairs=(LegPairParams(name="knee",
+                             a=LegMuscleParams(arm_knee_mm=j.pulley_radius_mm, **muscle),
+                             b=LegMuscleParams(arm_knee_mm=-j.pulley_radius_mm, **muscle)),),
+        gravity_m_s2=j.gravity_m_s2)
+
+
+def test_the_leg_with_hip_and_ankle_locked_is_the_paper_knee():
+    """Over pamsim's four Table II runs, the leg's knee follows the knee plant's angle to
+    1e-9 deg under the same PID: the same muscles, valve, pressures and equation of motion
+    (the chain reduced to one segment), written apart."""
+    from pamsim import simulate
+    from pamsim.controllers.joint_pid import JointGains, JointPIDParams
+    from pamsim.scenarios import paper_scenarios
+    from pamsim.shapes import (
+        ConstantShape,
+        CoordinateReferences,
+        GaitShape,
+        SineShape,
+        SquareShape,
+        TriangleShape,
+    )
+
+    kinds = {"square": SquareShape, "triangle": TriangleShape, "sine": SineShape,
+             "gait": GaitShape}
+    plant = knee_as_leg()
+    pid = paper_scenarios()["sine"].controller
+    gains = JointGains(kp_per_rad=pid.kp_per_rad, ki_per_rad_s=pid.ki_per_rad_s,
+                       kd_s_per_rad=pid.kd_s_per_rad, velocity_gain_s_per_rad=0.0)
+    controller = JointPIDParams(hip=gains, knee=gains, ankle=gains)
+    for name, scenario in paper_scenarios().items():
+        knee = scenario.run()
+        table = dict(SHAPES_TO_THE_KNEE[name])
+        shape = kinds[table.pop("kind")](**table)
+        references = CoordinateReferences(
+            ("q_hip", "q_knee", "q_ankle"), (ConstantShape(value=0.0), shape,
+                                             ConstantShape(value=0.0)), (180.0 / math.pi,) * 3)
+        result = simulate(plant, controller, references, duration=scenario.simulation.duration_s)
+        np.testing.assert_allclose(result["reference_q_knee"], knee["reference"], rtol=0,
+                                   atol=1e-15)
+        assert np.degrees(np.max(np.abs(result["q_knee"] - knee["theta"]))) < 1e-9, name
+        np.testing.assert_allclose(result["p_0a"], knee["p_flexor"], rtol=1e-12)
+        np.testing.assert_allclose(result["p_0b"], knee["p_extensor"], rtol=1e-12)
+        assert np.all(result["q_hip"] == 0.0) and np.all(result["q_ankle"] == 0.0)
+
+
+def test_the_leg_moves_as_mujocos_chain_under_its_muscles_torques():
+    """At random states of the default leg, its joint accelerations are those MuJoCo gives
+    the same chain driven by the leg's muscle, friction and stop torques (1e-9 relative)."""
+    mujoco = pytest.importorskip("mujoco")
+    from test_chain import mujoco_model
+
+    params = LegParams()
+    p = leg.pack(params)
+    lengths, masses, coms, inertias = (np.array(v) for v in params.segment_values())
+    model, data = mujoco_model((lengths, masses, coms, inertias))
+    rng = np.random.default_rng(4)
+    for _ in range(12):
+        x = leg.start_state(params, p, np.radians([4.0, -30.0, -2.0]))
+        x[leg.Q:leg.Q + 3] += rng.uniform(-0.3, 0.3, 3)
+        x[leg.QD:leg.QD + 3] = rng.uniform(-3.0, 3.0, 3)
+        x[leg.P0:leg.P0 + 8] = rng.uniform(1.5e5, 6.5e5, 8)
+        dx = np.empty(leg.N_STATES)
+        leg.rhs_into(0.0, x, (0.0, 0.0, 0.0, 0.0), p, dx)
+        tau = np.empty(3)
+        leg.joint_torques_into(x, p, tau)
+        data.qpos[:] = x[leg.Q:leg.Q + 3] + np.array([0.0, 0.0, leg.FOOT_OFFSET])
+        data.qvel[:] = x[leg.QD:leg.QD + 3]
+        data.qfrc_applied[:] = tau
+        mujoco.mj_forward(model, data)
+        np.testing.assert_allclose(dx[leg.QD:leg.QD + 3], data.qacc, rtol=1e-9,
+                                   atol=1e-9 * np.max(np.abs(data.qacc)))
+
+
+def test_the_rest_state_holds_the_leg_against_gravity():
+    """At the gait's first angles the pairs' static torques equal gravity's at each joint
+    (the bi-articular pair shared by the minimum-norm rule), so the leg starts at rest;
+    every pair stays within [0, supply] gauge."""
+    params = LegParams()
+    p = leg.pack(params)
+    q = np.radians([24.61, -3.94, -1.7])
+    x = leg.start_state(params, p, q)
+    dx = np.empty(leg.N_STATES)
+    leg.rhs_into(0.0, x, (0.0, 0.0, 0.0, 0.0), p, dx)
+    assert np.max(np.abs(dx[leg.QD:leg.QD + 3])) < 1e-8
+    np.testing.assert_allclose(leg.static_torques(p, x), leg.gravity_torques(p, q), rtol=1e-9)
+    gauge = x[leg.P0:leg.P0 + 8] - 1e5
+    assert np.all(gauge > 0.0) and np.all(gauge < 6e5)
+    np.testing.assert_allclose(gauge[0::2] + gauge[1::2], 6e5, rtol=1e-12)  # mean 3 bar
+
+
+def test_a_leg_that_cannot_hold_its_start_is_refused():
+    params = LegParams()
+    with pytest.raises(ValueError, match="muscle [ab] of pair 'hip' would be at contraction"):
+        leg.start_state(params, leg.pack(params), np.radians([80.0, -30.0, 0.0]))
+
+
+def test_the_joint_pid_allocation_by_hand():
+    """Mono-articular pairs take their joint's output, signed by their first muscle's arm;
+    the bi-articular pair half of the hip's and half of the knee's; a locked joint none."""
+    from pamsim.controllers.joint_pid import allocation
+
+    p = leg.pack(LegParams())
+    expected = [[1, 0, 0], [0, 1, 0], [0, 0, 1], [0.5, 0.5, 0]]
+    np.testing.assert_array_equal(allocation(p, 0.5), expected)
+    locked = leg.pack(LegParams(knee=LegJointParams(locked=True, low_deg=-120, high_deg=5,
+                                                    neutral_deg=-30)))
+    np.testing.assert_array_equal(allocation(locked, 0.5), [[1, 0, 0], [0, 0, 0], [0, 0, 1],
+                                                            [0.5, 0, 0]])
+
+
+def test_the_shipped_gait_scenario(tmp_path, capsys):
+    """``pamsim run examples/leg/leg_gait.toml``: the default leg follows the shipped OpenSim
+    gait at each joint (hip, knee, ankle), and its files say so per joint."""
+    from pathlib import Path
+
+    from pamsim.cli import main
+
+    scenario = Path(__file__).resolve().parents[1] / "examples" / "leg" / "leg_gait.toml"
+    assert main(["check", str(scenario)]) == 0
+    assert main(["run", str(scenario), "--out", str(tmp_path)]) == 0
+    metrics = json.loads((tmp_path / "metrics.json").read_text(encoding="utf-8"))
+    per = metrics["coordinates"]
+    assert set(per) == {"q_hip", "q_knee", "q_ankle"} and metrics["unit"] == "deg"
+    for name, values in per.items():  # each joint tracks: far below the gait's span
+        assert 0.0 < values["nrmse_pct"] < 10.0, (name, values)
+    assert metrics["nrmse_pct"] == pytest.approx(np.mean([v["nrmse_pct"] for v in per.values()]))
+    header = (tmp_path / "timeseries.csv").read_text(encoding="utf-8").splitlines()[0]
+    assert "reference_q_knee_rad" in header and "p_3b_Pa" in header
