@@ -50,7 +50,7 @@ ROOT = Path(__file__).resolve().parents[1]
 #: The pages whose commands and snippets run here, in this order.
 PAGES = ("README.md", "docs/cli.md", "docs/usage.md", "docs/model.md", "docs/controllers.md",
          "docs/fitting.md", "docs/dynamic_fitting.md", "docs/analysis.md", "docs/studies.md",
-         "docs/engine.md", "docs/app.md", "docs/testing.md")
+         "docs/engine.md", "docs/app.md", "docs/testing.md", "docs/leg.md")
 #: The page that tests/test_readme_interop.py runs (it needs the gym and fmi extras).
 INTEROP_PAGES = ("docs/interop.md",)
 #: Pages whose code another test runs, as files of a user's own (by the test file).
@@ -290,6 +290,18 @@ def check_run_metrics(out: Path) -> None:
     assert metrics["mae_deg"] >= metrics["rmse_deg"]
 
 
+def check_leg_gait(out: Path) -> None:
+    """The caption of docs/leg.md: each joint's NRMSE and their mean, as the run wrote them."""
+    metrics = json.loads((out / "metrics.json").read_text())
+    text = " ".join((ROOT / "docs" / "leg.md").read_text(encoding="utf-8").split())
+    stated = re.search(r"NRMSE ([\d.]+) % at the hip, ([\d.]+) % at the knee, ([\d.]+) % at "
+                       r"the ankle, ([\d.]+) % on average", text)
+    assert stated, "docs/leg.md states the leg's NRMSE per joint"
+    for figure, joint in zip(stated.groups(), ("q_hip", "q_knee", "q_ankle")):
+        assert_stated(figure, metrics["coordinates"][joint]["nrmse_pct"], f"leg, {joint}")
+    assert_stated(stated.group(4), metrics["nrmse_pct"], "leg, mean")
+
+
 #: Figures checked after a command: by its whole line, or by a prefix ending in ``*``.
 FIGURES = {
     "pamsim paper --out results/": check_table2,
@@ -302,6 +314,7 @@ FIGURES = {
     "pamsim fit-static src/pamsim/data/festo_dmsp_10_250_force_map.csv*": check_fit_static_dmsp10,
     "pamsim floor --pressures 0.5 --out floor/": check_floor,
     "pamsim analyse examples/knee_sine.toml --out analysis/": check_analysis,
+    "pamsim run examples/leg/leg_gait.toml --out leg/": check_leg_gait,
     "pamsim run *": check_run_metrics,
 }
 
@@ -563,8 +576,13 @@ def test_readme_python_snippets(workdir):
 def test_readme_scenario_snippets_are_valid():
     snippets = blocks("toml")
     assert snippets
+    from pamsim.scenarios.plant import is_plant_scenario, parse_plant_scenario
+
     for page, text in snippets:
-        parse_scenario(text, source=page)
+        if is_plant_scenario(tomllib.loads(text)):  # a plant of pamsim's own (the leg)
+            parse_plant_scenario(text, source=page)
+        else:
+            parse_scenario(text, source=page)
 
 
 # --------------------------------------------------------------------------- figures stated in prose
