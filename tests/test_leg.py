@@ -150,13 +150,13 @@ def test_the_joint_pid_allocation_by_hand():
 
 
 def test_the_shipped_gait_scenario(tmp_path, capsys):
-    """``pamsim run examples/leg/leg_gait.toml``: the default leg follows the shipped OpenSim
+    """``pamsim run examples/leg_gait.toml``: the default leg follows the shipped OpenSim
     gait at each joint (hip, knee, ankle), and its files say so per joint."""
     from pathlib import Path
 
     from pamsim.cli import main
 
-    scenario = Path(__file__).resolve().parents[1] / "examples" / "leg" / "leg_gait.toml"
+    scenario = Path(__file__).resolve().parents[1] / "examples" / "leg_gait.toml"
     assert main(["check", str(scenario)]) == 0
     assert main(["run", str(scenario), "--out", str(tmp_path)]) == 0
     metrics = json.loads((tmp_path / "metrics.json").read_text(encoding="utf-8"))
@@ -167,3 +167,36 @@ def test_the_shipped_gait_scenario(tmp_path, capsys):
     assert metrics["nrmse_pct"] == pytest.approx(np.mean([v["nrmse_pct"] for v in per.values()]))
     header = (tmp_path / "timeseries.csv").read_text(encoding="utf-8").splitlines()[0]
     assert "reference_q_knee_rad" in header and "p_3b_Pa" in header
+
+
+def test_a_table_with_one_column_per_joint_drives_the_leg(tmp_path):
+    """A CSV table of the user's, one column per joint in degrees, read from the scenario's
+    folder: linear between rows (or held), its rate the spline's, a missing column named."""
+    from pamsim.config_io import ConfigError
+    from pamsim.scenarios.plant import load_plant_scenario
+    from pamsim.shapes import TableShape
+
+    (tmp_path / "joints.csv").write_text(
+        "time_s,hip_deg,knee_deg,ankle_deg\n0,10,-20,0\n1,20,-40,5\n2,10,-20,0\n",
+        encoding="utf-8")
+    table = TableShape(file=str(tmp_path / "joints.csv"), column="knee_deg")
+    value, rate, _ = table.values(np.array([0.0, 0.5, 1.0, 1.5, 3.0]))
+    np.testing.assert_allclose(value, [-20.0, -30.0, -40.0, -30.0, -20.0])
+    assert rate[1] < 0.0 < rate[3]
+    held = TableShape(file=str(tmp_path / "joints.csv"), column="knee_deg",
+                      interpolation="hold")
+    np.testing.assert_array_equal(held.values(np.array([0.5, 1.5]))[0], [-20.0, -40.0])
+    text = "".join(f'[reference.q_{j}]\nkind = "table"\nfile = "joints.csv"\n'
+                   f'column = "{j}_deg"\nrepeat = true\n' for j in ("hip", "knee", "ankle"))
+    (tmp_path / "leg.toml").write_text('[plant]\nkind = "leg"\n[controller]\n'
+                                       f'kind = "pid-joints"\n{text}[simulation]\n'
+                                       'duration_s = 2.0\n', encoding="utf-8")
+    scenario = load_plant_scenario(tmp_path / "leg.toml")
+    np.testing.assert_allclose(np.degrees(scenario.start_values()), [10.0, -20.0, 0.0])
+    assert 0.0 < scenario.run().metrics().nrmse_pct < 10.0
+    (tmp_path / "leg.toml").write_text(
+        (tmp_path / "leg.toml").read_text(encoding="utf-8").replace('"ankle_deg"', '"toe_deg"'),
+        encoding="utf-8")
+    with pytest.raises(ConfigError, match=r"reference\.q_ankle: .*missing column\(s\) "
+                                          r"\['toe_deg'\]"):
+        load_plant_scenario(tmp_path / "leg.toml")

@@ -314,7 +314,7 @@ FIGURES = {
     "pamsim fit-static src/pamsim/data/festo_dmsp_10_250_force_map.csv*": check_fit_static_dmsp10,
     "pamsim floor --pressures 0.5 --out floor/": check_floor,
     "pamsim analyse examples/knee_sine.toml --out analysis/": check_analysis,
-    "pamsim run examples/leg/leg_gait.toml --out leg/": check_leg_gait,
+    "pamsim run examples/leg_gait.toml --out leg/": check_leg_gait,
     "pamsim run *": check_run_metrics,
 }
 

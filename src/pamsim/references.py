@@ -346,35 +346,39 @@ def _looks_like_csv(path: Path) -> bool:
 
 
 @lru_cache(maxsize=16)
-def _read_table(file: str, _size: int, _mtime: int) -> tuple[np.ndarray, np.ndarray]:
+def _read_table(file: str, _size: int, _mtime: int, column: str = "angle_deg",
+                angles: bool = True) -> tuple[np.ndarray, np.ndarray]:
+    """``(time [s], values)`` of a CSV table's ``time_s`` and ``column``, checked: finite,
+    time strictly increasing, and (``angles``) each value a reference angle in degrees."""
     import pandas as pd
 
     path = Path(file)
     where = f"file {shorten(repr(file), 200)}"
     if not path.is_file():
         raise ValueError(f"{where} does not exist")
-    needed = "a CSV table with a header row naming columns time_s and angle_deg"
+    needed = f"a CSV table with a header row naming columns time_s and {column}"
     if not _looks_like_csv(path):
         raise ValueError(f"{where}: not {needed}")
     try:
         frame = pd.read_csv(path, encoding="utf-8-sig")
     except (pd.errors.EmptyDataError, pd.errors.ParserError, UnicodeDecodeError, ValueError):
         raise ValueError(f"{where}: not {needed}") from None
-    missing = [c for c in ("time_s", "angle_deg") if c not in frame.columns]
+    missing = [c for c in ("time_s", column) if c not in frame.columns]
     if missing:
         found = [shorten(str(c), 40) for c in frame.columns[:20]]
         raise ValueError(f"{where}: missing column(s) {missing}; found {found}")
     times = pd.to_numeric(frame["time_s"], errors="coerce").to_numpy(float)
-    angles = pd.to_numeric(frame["angle_deg"], errors="coerce").to_numpy(float)
-    for name, values in (("time_s", times), ("angle_deg", angles)):
+    values_of = pd.to_numeric(frame[column], errors="coerce").to_numpy(float)
+    for name, values in (("time_s", times), (column, values_of)):
         bad = np.flatnonzero(~np.isfinite(values))
         if bad.size:
             raise ValueError(f"{where}: column {name} is not a finite number "
                              f"on data row(s) {[int(i) + 1 for i in bad[:5]]}")
     if times.size < 1 or np.any(np.diff(times) <= 0):
         raise ValueError(f"{where}: column time_s must increase strictly")
-    _check_angles(where, "angle_deg", angles, lambda i: _table_place(path, i))
-    return times, angles
+    if angles:
+        _check_angles(where, column, values_of, lambda i: _table_place(path, i))
+    return times, values_of
 
 
 def _table_place(path: Path, i: int) -> str:

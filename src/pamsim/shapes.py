@@ -2,8 +2,9 @@
 
 A plant scenario (:mod:`pamsim.scenarios.plant`) gives each coordinate its plant tracks
 one shape, in the unit the plant's spec shows that coordinate in (mm for a lift, deg for
-a joint): ``constant``, ``square``, ``triangle`` or ``sine``, or ``gait`` (a column of an
-OpenSim motion file, in degrees), the periodic ones with
+a joint): ``constant``, ``square``, ``triangle`` or ``sine``, ``gait`` (a column of an
+OpenSim motion file, in degrees) or ``table`` (a column of a CSV file of yours), the
+periodic ones with
 the conventions of the knee's references (:mod:`pamsim.references`): a square is
 ``high`` for the first half period, a triangle rises from ``low`` to ``high`` at half
 period, a sine starts at the middle of ``[low, high]``, rising.
@@ -126,11 +127,69 @@ class GaitShape(Params):
         return factor * reference.sample(t), factor * rate, factor * acceleration
 
 
+class TableShape(Params):
+    """A coordinate's values from a CSV table: a ``time_s`` column [s] and the column
+    ``column``, in the coordinate's display unit (a table with one column per joint
+    serves every joint). ``hold`` keeps each value until the next row, ``linear``
+    interpolates; past the last row the table repeats if ``repeat``, else holds its last
+    value. Rate and acceleration are those of a cubic spline through the rows."""
+
+    kind: Literal["table"] = quantity("table", "-", "Reference shape", SOURCE)
+    file: str = quantity(..., "-", "CSV file with a time_s column [s] and the column named "
+                         "below; a relative path is read from the scenario's folder",
+                         "user data", max_length=4096)
+    column: str = quantity(..., "-", "Column of the coordinate's values, in its display unit",
+                           "user data", max_length=200)
+    interpolation: Literal["hold", "linear"] = quantity("linear", "-", "Between rows", SOURCE)
+    repeat: bool = quantity(False, "-", "Repeat the table past its last row", SOURCE)
+
+    @model_validator(mode="after")
+    def _readable(self):
+        self.table()
+        return self
+
+    def table(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(time [s], values)`` of the table, checked (finite, within +-MAX_VALUE)."""
+        from pamsim.references import _file_key, _read_table
+
+        times, values = _read_table(*_file_key(self.file), self.column, False)
+        worst = int(np.argmax(np.abs(values)))
+        if abs(values[worst]) > MAX_VALUE:
+            raise ValueError(f"file {self.file!r}: column {self.column}, data row {worst + 1}: "
+                             f"{values[worst]:.6g} is beyond +-{MAX_VALUE:g}")
+        return times, values
+
+    def _local(self, t, times):
+        t = np.asarray(t, dtype=np.float64) - times[0]
+        span = times[-1] - times[0]
+        if self.repeat and span > 0:
+            t = np.mod(t, span)
+        return t + times[0]
+
+    def values(self, t: np.ndarray):
+        """Value, rate and acceleration at ``t`` [s], in the display unit (per s, per s^2)."""
+        from scipy.interpolate import CubicSpline
+
+        times, values = self.table()
+        local = self._local(t, times)
+        if self.interpolation == "linear":
+            value = np.interp(local, times, values)
+        else:
+            value = values[np.clip(np.searchsorted(times, local, side="right") - 1, 0,
+                                   times.size - 1)]
+        if times.size < 2:
+            return value, np.zeros_like(value), np.zeros_like(value)
+        spline = CubicSpline(times, values)
+        inside = (local >= times[0]) & (local <= times[-1])
+        return (value, np.where(inside, spline(local, 1), 0.0),
+                np.where(inside, spline(local, 2), 0.0))
+
+
 #: One coordinate's shape, chosen by its ``kind``.
-Shape = Annotated[Union[ConstantShape, SquareShape, TriangleShape, SineShape, GaitShape],
-                  Field(discriminator="kind")]
+Shape = Annotated[Union[ConstantShape, SquareShape, TriangleShape, SineShape, GaitShape,
+                        TableShape], Field(discriminator="kind")]
 #: The kinds of :data:`Shape`.
-SHAPE_KINDS = ("constant", "square", "triangle", "sine", "gait")
+SHAPE_KINDS = ("constant", "square", "triangle", "sine", "gait", "table")
 
 
 @dataclass(frozen=True)
@@ -167,5 +226,5 @@ class CoordinateReferences:
 
 
 __all__ = ["SHAPE_KINDS", "ConstantShape", "CoordinateReferences", "GaitShape", "Shape",
-           "SineShape",
+           "SineShape", "TableShape",
            "SquareShape", "TriangleShape"]

@@ -32,7 +32,7 @@ SEGMENTS = ("thigh", "shank", "foot")
 MAX_PAIRS = 4
 WINTER = ("Winter (2009), Biomechanics and Motor Control of Human Movement, 4th ed., "
           "Table 4.1 and Fig. 4.1, for the body's mass and height")
-SIZING = ("not from a source: chosen by hand (a few dozen runs of examples/leg/leg_gait.toml) "
+SIZING = ("not from a source: chosen by hand (a few dozen runs of examples/leg_gait.toml) "
           "so that the default leg follows the shipped OpenSim gait (hip -17..25 deg, knee "
           "-58..-2 deg, ankle -14..11 deg) under the default joint PID, each muscle within "
           "its contraction range")

@@ -53,7 +53,7 @@ from pamsim.config_io import describe_error as _describe_error
 from pamsim.params.base import Params, quantity
 from pamsim.params.simulation import SimulationParams
 from pamsim.plants import external as plant_external
-from pamsim.scenarios import AnyController, toml_value
+from pamsim.scenarios import AnyController, resolve_relative, toml_value
 from pamsim.shapes import MAX_VALUE, CoordinateReferences, Shape
 
 PLANT_SCHEMA_VERSION = 1
@@ -231,9 +231,17 @@ def validate_plant_scenario(data: dict, source: str = "<dict>") -> PlantScenario
         raise ConfigError(source, problems) from None
 
 
-def parse_plant_scenario(text: str, source: str = "<string>") -> PlantScenario:
-    """Validate plant scenario TOML text."""
-    return validate_plant_scenario(parse_toml(text, source), source)
+def parse_plant_scenario(text: str, source: str = "<string>",
+                         base: Path | None = None) -> PlantScenario:
+    """Validate plant scenario TOML text; a reference's relative ``file`` resolves against
+    ``base`` (the scenario's folder)."""
+    data = parse_toml(text, source)
+    references = data.get("reference")
+    if base is not None and isinstance(references, dict):
+        for table in references.values():
+            if isinstance(table, dict) and isinstance(table.get("file"), str):
+                table["file"] = resolve_relative(table["file"], base)
+    return validate_plant_scenario(data, source)
 
 
 def load_plant_scenario(path: str | Path) -> PlantScenario:
@@ -244,7 +252,8 @@ def load_plant_scenario(path: str | Path) -> PlantScenario:
     ConfigError
         If the file is missing, is not valid TOML, or any value is invalid.
     """
-    return parse_plant_scenario(read_config_text(Path(path)), str(path))
+    path = Path(path)
+    return parse_plant_scenario(read_config_text(path), str(path), base=path.parent)
 
 
 def dump_plant_scenario(scenario: PlantScenario) -> str:

@@ -33,7 +33,12 @@ from pamsim.config_io import (
 from pamsim.params import Params
 from pamsim.run.batch import METRIC_NAMES
 from pamsim.scenarios import Scenario, field_range, parse_scenario, validate_scenario
-from pamsim.scenarios.plant import PlantScenario, is_plant_scenario, validate_plant_scenario
+from pamsim.scenarios.plant import (
+    PlantScenario,
+    is_plant_scenario,
+    parse_plant_scenario,
+    validate_plant_scenario,
+)
 
 SWEEP_FORMAT = 1
 KINDS = ("grid", "random", "monte-carlo")
@@ -393,7 +398,7 @@ def _base_scenario(spec: SweepSpec, source: str, base: Path) -> Scenario:
                                             "scenario file, relative to the sweep file)"
                                             for problem in error.problems]) from None
         if is_plant_scenario(parse_toml(text, str(path))):
-            return validate_plant_scenario(parse_toml(text, str(path)), str(path))
+            return parse_plant_scenario(text, str(path), base=path.parent)
         return parse_scenario(text, source=str(path), base=path.parent)
     if isinstance(spec.scenario, dict):
         data = copy.deepcopy(spec.scenario)
