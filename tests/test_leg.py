@@ -167,6 +167,21 @@ def test_the_shipped_gait_scenario(tmp_path, capsys):
     assert metrics["nrmse_pct"] == pytest.approx(np.mean([v["nrmse_pct"] for v in per.values()]))
     header = (tmp_path / "timeseries.csv").read_text(encoding="utf-8").splitlines()[0]
     assert "reference_q_knee_rad" in header and "p_3b_Pa" in header
+    for figure in ("figure.png", "poses.png"):
+        assert (tmp_path / figure).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_the_poses_are_the_chains_joints():
+    """Hip at the origin, knee one thigh below it when hanging, the foot forward at 0."""
+    params = LegParams()
+    p = leg.pack(params)
+    lengths = params.segment_values()[0]
+    points = leg.joint_positions(p, np.zeros(3))
+    np.testing.assert_allclose(points, [[0, 0], [0, -lengths[0]],
+                                        [0, -lengths[0] - lengths[1]],
+                                        [lengths[2], -lengths[0] - lengths[1]]], atol=1e-15)
+    flexed = leg.joint_positions(p, np.array([math.pi / 2, 0.0, 0.0]))  # thigh forward
+    np.testing.assert_allclose(flexed[1], [lengths[0], 0.0], atol=1e-15)
 
 
 def test_a_table_with_one_column_per_joint_drives_the_leg(tmp_path):

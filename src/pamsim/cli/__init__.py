@@ -71,13 +71,24 @@ def _run_plant(args) -> int:
     figure = result.plot(title=f"{scenario.name}: NRMSE {metrics.nrmse_text()}")
     summary = {"scenario": scenario.name, "plant": scenario.spec.kind, "engine": args.engine,
                **metrics.as_dict(), "stats": result.stats}
+    from pamsim.io import inside, name_problem
+    from pamsim.run.simulation import plant_module_of
+
+    extra = getattr(plant_module_of(scenario.plant), "extra_figures", None)
+    figures = {"figure.png": figure, **(extra(result) if extra is not None else {})}
+    for name in figures:  # a plant module's names: checked as user text, before any write
+        problem = name_problem(name) or (None if name.endswith(".png") else
+                                         f"{name!r} is not a .png file name")
+        if problem is not None:
+            raise ValueError(f"plant {scenario.spec.kind!r}: extra_figures: {problem}")
     result.to_csv(out / "timeseries.csv")
     atomic_write_text(out / "metrics.json", json_text(summary))
-    save_figure(figure, out / "figure.png")
+    for name, fig in figures.items():
+        save_figure(fig, inside(out, name))
     per = "; ".join(f"{name}: RMSE {m.rmse:.4g} {m.unit}, max |e| {m.max_abs_error:.4g} {m.unit}"
                     for name, m in metrics.coordinates.items())
     print(f"{scenario.name}: {per}; NRMSE {metrics.nrmse_text()}  -> {out}/timeseries.csv, "
-          "metrics.json, figure.png")
+          f"metrics.json, {', '.join(figures)}")
     return 0
 
 

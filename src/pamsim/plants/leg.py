@@ -464,6 +464,27 @@ def start_state(params: LegParams, p: np.ndarray, values) -> np.ndarray:
     return x
 
 
+def joint_positions(p: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """Hip, knee, ankle and toe in the plane [m] at joint angles ``q`` (shape (..., 3)):
+    shape (..., 4, 2), the hip at the origin, y up, the leg facing +x."""
+    q = np.asarray(q, dtype=np.float64)
+    phi = np.cumsum(q, axis=-1)
+    phi[..., 2] += FOOT_OFFSET
+    lengths = p[LENGTHS:LENGTHS + 3]
+    steps = lengths * np.stack([np.sin(phi), -np.cos(phi)], axis=-1).swapaxes(-1, -2)
+    points = np.zeros(q.shape[:-1] + (4, 2))
+    points[..., 1:, :] = np.cumsum(steps.swapaxes(-1, -2), axis=-2)
+    return points
+
+
+def extra_figures(result) -> dict:
+    """``{file name: figure}`` that ``pamsim run`` writes beside ``figure.png``: the leg's
+    poses over its last stride, as a chronophotograph."""
+    from pamsim.plots import plot_leg_poses
+
+    return {"poses.png": plot_leg_poses(result)}
+
+
 SPEC = PlantSpec(
     kind=KIND, module=__name__,
     states=signals(STATE_NAMES, STATE_UNITS),

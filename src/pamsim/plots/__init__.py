@@ -82,6 +82,42 @@ def plot_plant_result(result, title: str | None = None):
     return fig
 
 
+def plot_leg_poses(result, frames: int = 9, span_s: float | None = None):
+    """The leg's poses at ``frames`` instants of its last ``span_s`` seconds (default: the
+    last 1.1 s, a stride), side by side, beside the reference's poses (grey, dashed)."""
+    from pamsim.plants import leg
+    from pamsim.run.result import tracking_names
+
+    t = result.time
+    span = min(span_s or 1.1, float(t[-1] - t[0]))
+    picks = np.searchsorted(t, np.linspace(t[-1] - span, t[-1], frames))
+    picks = np.clip(picks, 0, t.size - 1)
+    names = [t.name for t in result.spec.tracked]
+    q = np.column_stack([result[n] for n in names])[picks]
+    have_reference = all(r[0] in result.names for r in tracking_names(result.spec))
+    fig, ax = _figure(1, size=(11.0, 2.9))
+    axes = ax[0, 0]
+    points = leg.joint_positions(result.params, q)
+    width = 1.1 * float(np.sum(result.params[leg.LENGTHS:leg.LENGTHS + 3]))
+    if have_reference:
+        q_ref = np.column_stack([result[r[0]] for r in tracking_names(result.spec)])[picks]
+        ghosts = leg.joint_positions(result.params, q_ref)
+    for k in range(frames):
+        dx = k * width * 0.6
+        if have_reference:
+            axes.plot(ghosts[k, :, 0] + dx, ghosts[k, :, 1], color="0.6", lw=1.5, ls="--")
+        axes.plot(points[k, :, 0] + dx, points[k, :, 1], "C0-o", lw=2.0, ms=3.5)
+        axes.plot([dx - 0.05, dx + 0.05], [0.0, 0.0], color="0.2", lw=3.0)  # the fixed hip
+        axes.text(dx, 0.05, f"{t[picks[k]]:.2f} s", ha="center", va="bottom", fontsize=8)
+    axes.set_aspect("equal")
+    axes.set_xlabel("x [m] (poses shifted apart)")
+    axes.set_ylabel("y [m]")
+    axes.set_title("leg poses over the last stride: response (blue), reference (grey)",
+                   fontsize=10, pad=16)
+    axes.grid(alpha=0.3)
+    return fig
+
+
 def plot_static_force(curves: dict, eps: np.ndarray, title: str):
     """Isobaric static force curves: ``curves`` maps a label to forces [N] over ``eps``."""
     fig, ax = _figure(1, size=(7.0, 4.8))
