@@ -64,7 +64,7 @@ def all_controls(data: dict):
     from pamsim.app.controls import CONTROLLERS as PAGE_CONTROLLERS
 
     for kind, module in SCENARIO_CONTROLLERS.items():
-        if kind not in PAGE_CONTROLLERS:  # written for another plant (the leg's joint PID)
+        if kind not in PAGE_CONTROLLERS:  # written for another plant (the leg's)
             continue
         for control in controller_controls(kind, {}):
             tables = control.path.split(".")[1:-1]  # controller.pid.kp_per_rad: ["pid"]
@@ -283,7 +283,10 @@ def test_session_never_takes_a_file_name_or_an_unknown_field():
 def test_every_controller_of_the_engine_is_offered_with_all_its_gains():
     """The chooser lists every kind a knee scenario can name (not the leg's joint PID); each
     shows every numeric field."""
-    assert list(CONTROLLERS) == [k for k in SCENARIO_CONTROLLERS if k != "pid-joints"]
+    from pamsim.controllers import controllers_for
+
+    assert list(CONTROLLERS) == list(controllers_for("knee"))
+    assert "pid-joints" not in CONTROLLERS and "leg-feedforward" not in CONTROLLERS
     for kind in CONTROLLERS:
         module = SCENARIO_CONTROLLERS[kind]
         shown = {c.path for c in controller_controls(kind, {})}
@@ -514,8 +517,9 @@ def test_page_rebuilds_the_gains_for_the_chosen_controller():
     doc = Document()
     page = build_document(doc, base)
     kind = doc.get_model_by_name("controller_kind")
-    assert [value for value, _ in kind.options] == [k for k in SCENARIO_CONTROLLERS
-                                                    if k != "pid-joints"]  # the leg's
+    from pamsim.controllers import controllers_for
+
+    assert [value for value, _ in kind.options] == list(controllers_for("knee"))
     assert np.all(np.isnan(page.sources["current"].data["command_extensor"]))  # a 5/3 valve
     for name in ("input:disturbances.torque.kind", "input:disturbances.payload.mass_kg",
                  "input:disturbances.supply.pressure_bar_abs",

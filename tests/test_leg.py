@@ -215,3 +215,31 @@ def test_a_table_with_one_column_per_joint_drives_the_leg(tmp_path):
     with pytest.raises(ConfigError, match=r"reference\.q_ankle: .*missing column\(s\) "
                                           r"\['toe_deg'\]"):
         load_plant_scenario(tmp_path / "leg.toml")
+
+
+def test_the_model_based_controller_holds_the_rest_state_and_beats_the_joint_pid():
+    """At rest at the start state with a still reference, the pressure differences it asks
+    for are the measured ones (the start holds the leg); on the shipped gait over ten
+    strides it tracks each joint within 3 % NRMSE (hip, knee) and 5 % (ankle), below the
+    joint PIDs' on the same run."""
+    from pathlib import Path
+
+    from pamsim.controllers.leg_feedforward import pressure_differences
+    from pamsim.scenarios.plant import load_plant_scenario
+
+    params = LegParams()
+    p = leg.pack(params)
+    q = np.radians([24.61, -3.94, -1.7])
+    x = leg.start_state(params, p, q)
+    reference = np.zeros(9)
+    reference[0::3] = q
+    target = np.empty(4)
+    pressure_differences(reference, x[:leg.N_MEASUREMENTS], p, 1e-6, target)
+    measured = 0.5 * (x[leg.P0:leg.P0 + 8:2] - x[leg.P0 + 1:leg.P0 + 8:2])
+    np.testing.assert_allclose(target, measured, rtol=0, atol=1e-6 * 6e5)
+    examples = Path(__file__).resolve().parents[1] / "examples"
+    best = load_plant_scenario(examples / "leg_gait.toml").run().metrics().coordinates
+    pid = load_plant_scenario(examples / "leg_gait_pid.toml").run().metrics().coordinates
+    for joint, bound in (("q_hip", 3.0), ("q_knee", 3.0), ("q_ankle", 5.0)):
+        assert best[joint].nrmse_pct < bound, (joint, best[joint])
+        assert best[joint].nrmse_pct < pid[joint].nrmse_pct, joint

@@ -290,16 +290,18 @@ def check_run_metrics(out: Path) -> None:
     assert metrics["mae_deg"] >= metrics["rmse_deg"]
 
 
-def check_leg_gait(out: Path) -> None:
-    """The caption of docs/leg.md: each joint's NRMSE and their mean, as the run wrote them."""
+def check_leg_gait(out: Path, which: int) -> None:
+    """The caption of docs/leg.md: each joint's NRMSE and their mean, as the run wrote them
+    (``which``: 0 for the model-based controller's run, 1 for the joint PIDs')."""
     metrics = json.loads((out / "metrics.json").read_text())
     text = " ".join((ROOT / "docs" / "leg.md").read_text(encoding="utf-8").split())
-    stated = re.search(r"NRMSE ([\d.]+) % at the hip, ([\d.]+) % at the knee, ([\d.]+) % at "
-                       r"the ankle, ([\d.]+) % on average", text)
-    assert stated, "docs/leg.md states the leg's NRMSE per joint"
-    for figure, joint in zip(stated.groups(), ("q_hip", "q_knee", "q_ankle")):
+    stated = re.findall(r"NRMSE ([\d.]+) % at the hip, ([\d.]+) % at the knee, ([\d.]+) % "
+                        r"at the ankle, ([\d.]+) % on average", text)
+    assert len(stated) == 2, "docs/leg.md states the leg's NRMSE per joint, twice"
+    figures = stated[which]
+    for figure, joint in zip(figures, ("q_hip", "q_knee", "q_ankle")):
         assert_stated(figure, metrics["coordinates"][joint]["nrmse_pct"], f"leg, {joint}")
-    assert_stated(stated.group(4), metrics["nrmse_pct"], "leg, mean")
+    assert_stated(figures[3], metrics["nrmse_pct"], "leg, mean")
 
 
 #: Figures checked after a command: by its whole line, or by a prefix ending in ``*``.
@@ -314,7 +316,8 @@ FIGURES = {
     "pamsim fit-static src/pamsim/data/festo_dmsp_10_250_force_map.csv*": check_fit_static_dmsp10,
     "pamsim floor --pressures 0.5 --out floor/": check_floor,
     "pamsim analyse examples/knee_sine.toml --out analysis/": check_analysis,
-    "pamsim run examples/leg_gait.toml --out leg/": check_leg_gait,
+    "pamsim run examples/leg_gait.toml --out leg/": lambda out: check_leg_gait(out, 0),
+    "pamsim run examples/leg_gait_pid.toml --out leg-pid/": lambda out: check_leg_gait(out, 1),
     "pamsim run *": check_run_metrics,
 }
 

@@ -25,6 +25,7 @@ from pamsim.controllers import (
                                 adaptive,
                                 feedforward,
                                 joint_pid,
+                                leg_feedforward,
                                 pid,
                                 sliding_mode,
                                 stiffness,
@@ -35,7 +36,7 @@ from pamsim.controllers.pid import PID, pid_update
 
 #: Controller modules by kind.
 CONTROLLERS = {m.KIND: m for m in (pid, velocity_ff, feedforward, sliding_mode, adaptive,
-                                    stiffness, table, joint_pid)}
+                                    stiffness, table, joint_pid, leg_feedforward)}
 #: Controllers a scenario can name (the table is the open loop's).
 SCENARIO_CONTROLLERS = {kind: m for kind, m in CONTROLLERS.items() if kind != table.KIND}
 

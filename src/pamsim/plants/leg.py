@@ -34,7 +34,7 @@ import math
 import numpy as np
 from numba import njit
 
-from pamsim.laws.chain import bias_into, mass_matrix_into
+from pamsim.laws.chain import bias_into, inverse_dynamics_into, mass_matrix_into
 from pamsim.laws.chamber import pressure_rate
 from pamsim.laws.flow import flow_constants, orifice_mass_flow_from_constants
 from pamsim.laws.geometry import volume_from_coefficients, volume_rate_from_coefficients
@@ -188,14 +188,7 @@ def muscle_kinematics(p, m, q, qd):
 def joint_torques_into(x, p, tau):
     """The joints' torques from muscles, friction and end stops [N m] into ``tau``."""
     q, qd = x[Q:Q + N_JOINTS], x[QD:QD + N_JOINTS]
-    for j in range(N_JOINTS):
-        jb = JOINT_BASES[j]
-        torque = -p[jb + VISCOUS] * qd[j]
-        if q[j] > p[jb + HIGH]:
-            torque -= p[jb + STOP_K] * (q[j] - p[jb + HIGH]) + p[jb + STOP_D] * qd[j]
-        elif q[j] < p[jb + LOW]:
-            torque -= p[jb + STOP_K] * (q[j] - p[jb + LOW]) + p[jb + STOP_D] * qd[j]
-        tau[j] = torque
+    passive_torques_into(p, q, qd, tau)
     n_active = 2 * int(p[N_PAIRS])
     for m in range(n_active):
         eps, rate = muscle_kinematics(p, m, q, qd)
@@ -205,6 +198,36 @@ def joint_torques_into(x, p, tau):
             arm = p[a + ARM_HIP + j]
             if arm != 0.0:
                 tau[j] += arm * force
+
+
+@njit(cache=True, error_model="numpy")
+def passive_torques_into(p, q, qd, tau):
+    """The joints' own torques [N m]: viscous friction and the end stops."""
+    for j in range(N_JOINTS):
+        jb = JOINT_BASES[j]
+        torque = -p[jb + VISCOUS] * qd[j]
+        if q[j] > p[jb + HIGH]:
+            torque -= p[jb + STOP_K] * (q[j] - p[jb + HIGH]) + p[jb + STOP_D] * qd[j]
+        elif q[j] < p[jb + LOW]:
+            torque -= p[jb + STOP_K] * (q[j] - p[jb + LOW]) + p[jb + STOP_D] * qd[j]
+        tau[j] = torque
+
+
+@njit(cache=True, error_model="numpy")
+def muscle_torques_needed_into(p, q, qd, qdd, tau):
+    """The muscles' torques [N m] that give the chain the accelerations ``qdd`` at angles
+    ``q`` and rates ``qd``: its inverse dynamics less the joints' own torques (the plant's
+    equation of motion solved for the muscles, as the model-based controllers need it)."""
+    chain_q = np.empty(N_JOINTS)
+    for j in range(N_JOINTS):
+        chain_q[j] = q[j]
+    chain_q[2] += FOOT_OFFSET
+    inverse_dynamics_into(chain_q, qd, qdd, p[LENGTHS:LENGTHS + 3], p[MASSES:MASSES + 3],
+                          p[COMS:COMS + 3], p[INERTIAS:INERTIAS + 3], p[GRAVITY], tau)
+    own = np.empty(N_JOINTS)
+    passive_torques_into(p, q, qd, own)
+    for j in range(N_JOINTS):
+        tau[j] -= own[j]
 
 
 @njit(cache=True, error_model="numpy")
