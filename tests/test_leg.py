@@ -243,3 +243,38 @@ def test_the_model_based_controller_holds_the_rest_state_and_beats_the_joint_pid
     for joint, bound in (("q_hip", 3.0), ("q_knee", 3.0), ("q_ankle", 5.0)):
         assert best[joint].nrmse_pct < bound, (joint, best[joint])
         assert best[joint].nrmse_pct < pid[joint].nrmse_pct, joint
+
+
+def test_compare_takes_the_leg_per_joint(tmp_path, capsys):
+    """A comparison on the leg's scenario: a row per run and joint plus one for their
+    aggregate, each joint's metrics those of the run alone, and winners that reload."""
+    import csv
+    from pathlib import Path
+
+    from pamsim.cli import main
+    from pamsim.scenarios.plant import load_plant_scenario
+
+    examples = Path(__file__).resolve().parents[1] / "examples"
+    (tmp_path / "leg.toml").write_text(
+        f'scenario = "{examples / "leg_gait.toml"}"\n'
+        '[controllers]\npid = { kind = "pid-joints" }\nff = { kind = "leg-feedforward" }\n'
+        '[references.gait]\n[cases.short]\nsimulation = { duration_s = 2.2 }\n',
+        encoding="utf-8")
+    assert main(["check", str(tmp_path / "leg.toml")]) == 0
+    assert main(["compare", str(tmp_path / "leg.toml"), "--out", str(tmp_path / "out")]) == 0
+    with open(tmp_path / "out" / "compare.csv", encoding="utf-8") as file:
+        rows = list(csv.DictReader(file))
+    assert [(r["controller"], r["coordinate"]) for r in rows] == [
+        (c, j) for c in ("pid", "ff") for j in ("q_hip", "q_knee", "q_ankle", "all")]
+    alone = load_plant_scenario(examples / "leg_gait.toml").with_values(
+        {"controller": {"kind": "pid-joints"}, "simulation.duration_s": 2.2}).run().metrics()
+    for row in rows[:3]:
+        expected = alone.coordinates[row["coordinate"]]
+        assert float(row["nrmse_pct"]) == pytest.approx(expected.nrmse_pct, rel=1e-5)
+        assert row["unit"] == "deg"
+    assert float(rows[3]["nrmse_pct"]) == pytest.approx(alone.nrmse_pct, rel=1e-5)
+    winner = tmp_path / "out" / "winners" / "short-gait.toml"
+    assert main(["check", str(winner)]) == 0
+    assert "controller 'ff'" in winner.read_text(encoding="utf-8").splitlines()[0]
+    for figure in ("compare.png", "compare_traces.png"):
+        assert (tmp_path / "out" / figure).read_bytes()[:4] == b"\x89PNG"

@@ -178,6 +178,32 @@ def _cmd_tune(args) -> int:
     return 0
 
 
+def _compare_plant(args, runs, out: Path) -> int:
+    """``pamsim compare`` on a plant scenario (:mod:`pamsim.studies.compare_plant`)."""
+    from pamsim.studies.compare import run_label
+    from pamsim.studies.compare_plant import run_plant_compare, write_plant_compare
+
+    rows = run_plant_compare(runs, progress=not args.quiet)
+    files = write_plant_compare(out, runs, rows, Path(args.compare).stem)
+    print(f"{'controller':<18} {'reference':<10} {'case':<10} {'coordinate':<10} "
+          f"{'RMSE':>9} {'unit':<5} {'NRMSE %':>8}")
+    for row in rows:
+        print(f"{row['controller']:<18} {row['reference']:<10} {row['disturbance']:<10} "
+              f"{row['coordinate']:<10} {row['rmse']:9.3f} {row['unit']:<5} "
+              f"{row['nrmse_pct']:8.3f}" + (f"  FAILED: {row['failed']}" if row["failed"]
+                                            else ""))
+    print(f"wrote {len(files)} files to {out}/: compare.csv, compare.png, compare_traces.png, "
+          "winners/")
+    failed = [row for row in rows if row["failed"]]
+    if failed:
+        print(f"pamsim: {len(failed)} of {len(runs)} runs failed:", file=sys.stderr)
+        for row in failed:
+            label = run_label(row["controller"], row["reference"], row["disturbance"])
+            print(f"  - {label}: {row['failed']}", file=sys.stderr)
+        return EXIT_NUMERICAL
+    return 0
+
+
 def _cmd_compare(args) -> int:
     from pamsim.checks.files import refuse_other_kind
     from pamsim.studies.compare import (
@@ -195,6 +221,10 @@ def _cmd_compare(args) -> int:
     runs = load_compare(args.compare)  # every run checked as pamsim run checks a scenario
     print(f"{args.compare}: {len(runs)} runs ({counts_text(runs)})")
     _warn(compare_warnings(runs))
+    from pamsim.studies.compare_plant import PlantRun
+
+    if runs and isinstance(runs[0], PlantRun):
+        return _compare_plant(args, runs, out)
     rows = run_compare(runs, progress=not args.quiet)
     files = write_compare(out, runs, rows, Path(args.compare).stem)
     print(f"{'controller':<18} {'reference':<10} {'case':<10} {'RMSE deg':>9} {'NRMSE %':>8} "

@@ -248,6 +248,21 @@ class LegParams(Params):
         """Hip, knee, ankle."""
         return (self.hip, self.knee, self.ankle)
 
+    def derived_values(self) -> dict[str, tuple[float, str]]:
+        """``{key under [plant]: (value, how it is derived)}`` of every segment field left
+        empty: what a file pamsim writes shows as a comment, never as a setting."""
+        lengths, masses, coms, inertias = self.segment_values()
+        how = "derived: Winter's table for body_mass_kg and height_m"
+        out = {}
+        for i, name in enumerate(SEGMENTS):
+            segment = getattr(self, name)
+            values = {"mass_kg": masses[i], "length_m": lengths[i],
+                      "com_fraction": coms[i] / lengths[i], "inertia_kgm2": inertias[i]}
+            for field, value in values.items():
+                if getattr(segment, field) is None:
+                    out[f"{name}.{field}"] = (value, how)
+        return out
+
 
 __all__ = ["DEFAULT_PAIRS", "JOINTS", "MAX_PAIRS", "SEGMENTS", "LegJointParams",
            "LegMuscleParams", "LegPairParams", "LegParams", "SegmentParams"]

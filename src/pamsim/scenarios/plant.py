@@ -157,6 +157,13 @@ class PlantScenario(Params):
         kwargs.update(overrides)
         return simulate(self.plant, self.controller, self.references(), **kwargs)
 
+    def plant_commands(self) -> int:
+        """How many valve commands the plant takes (its module's ``n_commands``)."""
+        from pamsim.run.simulation import plant_module_of
+
+        module = plant_module_of(self.plant)
+        return int(module.n_commands(module.pack(self.plant)))
+
     def batch_key(self) -> tuple:
         """What runs of one batch must share: the controller's kind and rate."""
         return (self.controller.kind, self.controller.sample_rate_hz)
@@ -257,25 +264,39 @@ def load_plant_scenario(path: str | Path) -> PlantScenario:
 
 
 def dump_plant_scenario(scenario: PlantScenario) -> str:
-    """The scenario as TOML that :func:`load_plant_scenario` reads back to the same run."""
+    """The scenario as TOML that :func:`load_plant_scenario` reads back to the same run; a
+    value the plant derives (its ``derived_values()``, e.g. the leg's segments from the
+    body) is a comment with its value, so that it stays derived."""
     data = scenario.table()
+    derive = getattr(scenario.plant, "derived_values", None)
+    derived = {f"plant.{key}": value for key, value in (derive() if derive else {}).items()}
     lines = [f"schema_version = {data['schema_version']}", f"name = {toml_value(data['name'])}",
              f"description = {toml_value(data['description'])}"]
 
-    def table(name, values):
-        lines.append(f"\n[{name}]")
+    def is_tables(value) -> bool:
+        return isinstance(value, list) and bool(value) and all(isinstance(v, dict)
+                                                               for v in value)
+
+    def table(name, values, array=False):
+        lines.append(f"\n[[{name}]]" if array else f"\n[{name}]")
         if "kind" in values:
             values = {"kind": values["kind"], **values}
         for key, value in values.items():
-            if isinstance(value, dict):
+            if isinstance(value, dict) or is_tables(value):
                 continue
-            if value is None:
+            if value is None and f"{name}.{key}" in derived:  # stays derived: a comment
+                number, how = derived[f"{name}.{key}"]
+                lines.append(f"# {key} = {toml_value(float(number))}  ({how})")
+            elif value is None:
                 lines.append(f"# {key} =   (empty)")
             else:
                 lines.append(f"{key} = {toml_value(value)}")
         for key, value in values.items():
             if isinstance(value, dict):
                 table(f"{name}.{key}", value)
+            elif is_tables(value):  # an array of tables: [[plant.pairs]]
+                for item in value:
+                    table(f"{name}.{key}", item, array=True)
 
     for section in ("plant", "controller"):
         table(section, data[section])

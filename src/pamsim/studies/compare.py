@@ -20,7 +20,8 @@ changes to the plant, its disturbances and the controller's model)::
     model = { values = { "joint.payload_kg" = 1.0 } }
 
 Relative paths in the file (``scenario``, a reference's ``file``) resolve from the
-file's folder, as in scenarios and sweeps. Every run is checked before any is
+file's folder, as in scenarios and sweeps. A ``scenario`` that is a plant scenario (the
+leg, a plant of your own) is compared by :mod:`pamsim.studies.compare_plant`. Every run is checked before any is
 integrated, as ``pamsim run`` checks a scenario (:func:`pamsim.checks.preflight.preflight`:
 a controller that does not fit the valve layout, a start the muscles cannot hold, a
 duration that is no whole number of control periods), each problem named by its
@@ -74,6 +75,7 @@ from pamsim.scenarios import (
     resolve_relative,
     validate_scenario,
 )
+from pamsim.scenarios.plant import is_plant_scenario, load_plant_scenario
 from pamsim.units import normal_litres
 
 COLUMNS = ("controller", "reference", "disturbance", "rmse_deg", "mae_deg", "nrmse_pct",
@@ -158,7 +160,14 @@ def load_compare_spec(path: str | Path) -> tuple[CompareSpec, list[Run]]:
     if spec.scenario is not None:
         base_path = Path(resolve_relative(spec.scenario, path.parent))
         try:
+            if is_plant_scenario(read_toml(base_path, CompareError)):
+                from pamsim.studies.compare_plant import load_plant_runs
+
+                plant = load_plant_scenario(base_path)
+                return spec, load_plant_runs(spec, plant, path.parent, source)
             base = load_scenario(base_path)
+        except CompareError:
+            raise
         except ConfigError as error:
             raise CompareError(source, [f"scenario = {spec.scenario!r} ({base_path}): {p}"
                                         for p in error.problems]) from None
@@ -214,6 +223,7 @@ def compare_warnings(runs: list[Run]) -> list[str]:
     """
     from pamsim.checks.diagnostics import reference_warnings
 
+    runs = [r for r in runs if isinstance(r, Run)]  # a plant scenario's runs have none yet
     controllers = list(dict.fromkeys(r.controller for r in runs))
     found: dict[str, dict[tuple[str, str], list[str]]] = {}
     cache: dict[tuple, list[str]] = {}
