@@ -43,6 +43,7 @@ from pamsim.plants.knee import (
     THREE_THREE_PAIR,
     TL_A,
     TL_B,
+    TUBE_VOLUME,
     VALVE,
     VALVE_2,
     VALVE_LAYOUT,
@@ -137,7 +138,7 @@ def needed_flows(reference, model, p1_abs, p2_abs, rate_p1, rate_p2):
     for k in range(2):
         base = FLEXOR if k == 0 else EXTENSOR
         eps, eps_rate = (eps1, eps_rate1) if k == 0 else (eps2, eps_rate2)
-        volume = muscle_volume(model, base, eps)
+        volume = muscle_volume(model, base, eps) + model[TUBE_VOLUME]  # with the tube's
         volume_rate = muscle_volume_rate(model, base, eps, eps_rate)
         pressure, rate = (p1_abs, rate_p1) if k == 0 else (p2_abs, rate_p2)
         flows[k] = (volume * rate / n + pressure * volume_rate) / rt
@@ -278,7 +279,7 @@ def five_three_command(reference, measurement, model, payload, sample_period, fo
         base = FLEXOR if k == 0 else EXTENSOR
         sign = 1.0 if k == 0 else -1.0
         eps, eps_rate = (eps1, eps_rate1) if k == 0 else (eps2, eps_rate2)
-        volume = muscle_volume(model, base, eps)
+        volume = muscle_volume(model, base, eps) + model[TUBE_VOLUME]  # with the tube's
         volume_rate = muscle_volume_rate(model, base, eps, eps_rate)
         pressure = measurement[2 + k]
         gain = static_gain(model, base, eps)

@@ -328,6 +328,23 @@ class ValveParams(Params):
         0.0, "-", "Dead band of the spool: commands with |u| below it open nothing, and the "
         "rest of the range opens in proportion", "not in the paper (ideal spool)",
         ge=0.0, le=0.5)
+    tube_length_m: float = quantity(
+        0.0, "m", "Length of the tube from the valve to each muscle (its air is a dead volume "
+        "added to the muscle's)", "not in the paper (the valve at the muscle)", ge=0.0,
+        le=50.0)
+    tube_bore_mm: float = quantity(
+        4.0, "mm", "Inner diameter of that tube", "the bore of a common 6 mm push-in tube",
+        gt=0.5, le=50.0)
+
+    @property
+    def tube_bore(self) -> float:
+        """Bore of the tube [m]."""
+        return self.tube_bore_mm * 1e-3
+
+    @property
+    def tube_volume(self) -> float:
+        """Air volume of one tube, pi (d / 2)^2 L [m^3]."""
+        return math.pi * (0.5 * self.tube_bore) ** 2 * self.tube_length_m
 
     @property
     def max_area(self) -> float:

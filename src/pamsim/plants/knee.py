@@ -92,7 +92,8 @@ LAYOUT = Layout.compose(
              ("pressure_limit", "Pa", "highest supply pressure of the run: a muscle above it "
               "(with the margin) is a failure"),
              ("same_friction", "-", "1 if both muscles have the same rest length and friction "
-              "(the extensor's friction is then minus the flexor's)")))
+              "(the extensor's friction is then minus the flexor's)"),
+             ("tube_volume", "m^3", "air volume of the tube from the valve to each muscle")))
 N_PARAMS = len(LAYOUT)
 
 # Slots within a muscle block, and the blocks' first slots.
@@ -116,8 +117,10 @@ P_SUPPLY, P_ATM, TEMPERATURE, GAS_CONSTANT, GAMMA, POLYTROPIC, LAMINAR_RATIO = L
     "valve.max_area", "valve.discharge_coefficient", "valve.flow_law", "valve.sonic_conductance",
     "valve.critical_ratio", "valve.subsonic_exponent", "valve.time_constant", "valve.layout",
     "valve.dead_band")
-FLOW_GAIN, R_CRIT, PSI_CHOKED, PSI_LAMINAR, PRESSURE_LIMIT, SAME_FRICTION = LAYOUT.get(
-    "flow_gain", "r_crit", "psi_choked", "psi_laminar", "pressure_limit", "same_friction")
+FLOW_GAIN, R_CRIT, PSI_CHOKED, PSI_LAMINAR, PRESSURE_LIMIT, SAME_FRICTION, TUBE_VOLUME = (
+    LAYOUT.get("flow_gain", "r_crit", "psi_choked", "psi_laminar", "pressure_limit",
+               "same_friction", "tube_volume"))
+TUBE_LENGTH, TUBE_BORE = LAYOUT.get("valve.tube_length_m", "valve.tube_bore")
 ORIFICE_LAW, ISO6358_LAW = LAYOUT.choice("valve.flow_law", "orifice"), LAYOUT.choice(
     "valve.flow_law", "iso6358")
 FIVE_THREE, THREE_THREE_PAIR = LAYOUT.choice("valve.layout", "5/3"), LAYOUT.choice(
@@ -138,6 +141,7 @@ def derive(p: np.ndarray) -> None:
     p[PRESSURE_LIMIT] = p[P_SUPPLY]
     p[SAME_FRICTION] = float(all(p[FLEXOR + k] == p[EXTENSOR + k]
                                  for k in (REST_LENGTH, VISCOUS, COULOMB, RATE_WIDTH)))
+    p[TUBE_VOLUME] = math.pi * (0.5 * p[TUBE_BORE]) ** 2 * p[TUBE_LENGTH]
 
 
 def pack(plant: KneeParams) -> np.ndarray:
@@ -322,10 +326,11 @@ def motion_into(x, p, eps1, eps2, rate1, rate2, f1, f2, mdot1, mdot2, dx):
                                              p[PAYLOAD], p[EXTERNAL_TORQUE])
     geo1 = (p[FLEXOR + VOLUME_SCALE], p[FLEXOR + COS2], l1)
     geo2 = (p[EXTENSOR + VOLUME_SCALE], p[EXTENSOR + COS2], l2)
-    rate_p1 = pressure_rate(x[P_FLEXOR], volume_from_coefficients(eps1, *geo1),
+    tube = p[TUBE_VOLUME]  # the tube's air, a dead volume beside each muscle's
+    rate_p1 = pressure_rate(x[P_FLEXOR], volume_from_coefficients(eps1, *geo1) + tube,
                             volume_rate_from_coefficients(eps1, rate1, *geo1),
                             mdot1, *gas)
-    rate_p2 = pressure_rate(x[P_EXTENSOR], volume_from_coefficients(eps2, *geo2),
+    rate_p2 = pressure_rate(x[P_EXTENSOR], volume_from_coefficients(eps2, *geo2) + tube,
                             volume_rate_from_coefficients(eps2, rate2, *geo2),
                             mdot2, *gas)
     omega = x[OMEGA]

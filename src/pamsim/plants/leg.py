@@ -10,7 +10,8 @@ muscle spans one or two joints on pulleys, its contraction
 
 (``r_j`` its signed moment arm at joint j), its tension (paper Eqs. 2-3, or any static
 law the muscle names) turning joint j by ``r_j F``. Every muscle's pressure follows the
-chamber law (paper Eq. 6) with its braid volume (Eqs. 8-13), every valve path the
+chamber law (paper Eq. 6) with its braid volume (Eqs. 8-13) and its valve's tube, every
+valve path the
 orifice law (Eqs. 4-5) or ISO 6358, exactly as the knee's (:mod:`pamsim.plants.knee`):
 with hip and ankle locked and one pair on the knee, the leg is that knee.
 
@@ -67,7 +68,8 @@ ATTACH = Layout.of(LegMuscleParams)
 JOINT = Layout.of(LegJointParams, derived=(("locked_flag", "-", "1 for a locked joint"),))
 VALVE_BLOCK = Layout.of(ValveParams, derived=(
     ("flow_gain", "s/m", "C sqrt(2 / (R T)) of the orifice law"),
-    ("active", "-", "1 for a pair the leg has, 0 for an empty slot")))
+    ("active", "-", "1 for a pair the leg has, 0 for an empty slot"),
+    ("tube_volume", "m^3", "air volume of the tube from the valve to each of its muscles")))
 PNEUMATICS = Layout.of(PneumaticParams)
 _blocks = {}
 for _m in MUSCLE_NAMES:
@@ -102,9 +104,10 @@ LOW, HIGH, NEUTRAL, VISCOUS, STOP_K, STOP_D, LOCKED = JOINT.get(
     "low", "high", "neutral", "viscous_Nms", "stop_stiffness_Nm", "stop_damping_Nms",
     "locked_flag")
 (MAX_AREA, DISCHARGE, FLOW_LAW, SONIC_CONDUCTANCE, CRITICAL_RATIO, SUBSONIC_EXPONENT,
- TIME_CONSTANT, DEAD_BAND, FLOW_GAIN, ACTIVE) = VALVE_BLOCK.get(
-    "max_area", "discharge_coefficient", "flow_law", "sonic_conductance", "critical_ratio",
-    "subsonic_exponent", "time_constant", "dead_band", "flow_gain", "active")
+ TIME_CONSTANT, DEAD_BAND, FLOW_GAIN, ACTIVE, TUBE_LENGTH, TUBE_BORE, TUBE_VOLUME) = (
+    VALVE_BLOCK.get("max_area", "discharge_coefficient", "flow_law", "sonic_conductance",
+                    "critical_ratio", "subsonic_exponent", "time_constant", "dead_band",
+                    "flow_gain", "active", "tube_length_m", "tube_bore", "tube_volume"))
 ISO6358_LAW = VALVE_BLOCK.choice("flow_law", "iso6358")
 P_SUPPLY, P_ATM, TEMPERATURE, GAS_CONSTANT, GAMMA, POLYTROPIC, LAMINAR_RATIO = LAYOUT.get(
     "pneumatics.supply_pressure", "pneumatics.atmospheric_pressure", "pneumatics.temperature_K",
@@ -154,6 +157,7 @@ def derive(p: np.ndarray) -> None:
     for base in VALVE_BASES:
         p[base + FLOW_GAIN] = p[base + DISCHARGE] * math.sqrt(
             2.0 / (p[GAS_CONSTANT] * p[TEMPERATURE]))
+        p[base + TUBE_VOLUME] = math.pi * (0.5 * p[base + TUBE_BORE]) ** 2 * p[base + TUBE_LENGTH]
     p[R_CRIT], p[PSI_CHOKED], p[PSI_LAMINAR] = flow_constants(p[GAMMA], p[LAMINAR_RATIO])
     p[PRESSURE_LIMIT] = p[P_SUPPLY]
 
@@ -316,7 +320,8 @@ def rhs_into(t, x, u, p, dx):
             base = MUSCLE_BASES[m]
             eps, rate = muscle_kinematics(p, m, q, qd)
             geo = (p[base + VOLUME_SCALE], p[base + COS2], p[base + REST_LENGTH])
-            dx[P0 + m] = pressure_rate(x[P0 + m], volume_from_coefficients(eps, *geo),
+            tube = p[VALVE_BASES[k] + TUBE_VOLUME]  # the tube's air, a dead volume
+            dx[P0 + m] = pressure_rate(x[P0 + m], volume_from_coefficients(eps, *geo) + tube,
                                        volume_rate_from_coefficients(eps, rate, *geo),
                                        flows[side], *gas)
             dx[AIR0 + m] = flows[side]
