@@ -278,3 +278,63 @@ def test_compare_takes_the_leg_per_joint(tmp_path, capsys):
     assert "controller 'ff'" in winner.read_text(encoding="utf-8").splitlines()[0]
     for figure in ("compare.png", "compare_traces.png"):
         assert (tmp_path / "out" / figure).read_bytes()[:4] == b"\x89PNG"
+
+
+def test_energy_is_conserved_with_closed_valves_and_no_friction():
+    """Closed valves (no flow), no friction, isothermal air and the Chou-Hannaford law (the
+    braid's virtual work, consistent with its volume law): the chain's energy plus each
+    muscle's air energy ``p_atm V - m R T ln V`` stays constant to 1e-9 relative of the
+    energy exchanged while the leg swings (RK4 at 0.1 ms, 1 s)."""
+    from pamsim.laws.chain import energy
+    from pamsim.params import MuscleParams
+    from pamsim.params.leg import DEFAULT_PAIRS
+    from pamsim.plants.muscle import muscle_volume
+
+    smooth = MuscleParams(static_law="chou-hannaford",
+                          viscous_friction_Ns=0.0, coulomb_friction_N=0.0)
+
+    def frictionless(side):
+        return side.model_copy(update={"muscle": smooth.model_copy(
+            update={"radius_mm": side.muscle.radius_mm})})
+
+    joints = {j: LegJointParams(**FREE, neutral_deg=getattr(LegParams(), j).neutral_deg)
+              for j in ("hip", "knee", "ankle")}
+    params = LegParams(pairs=tuple(pair.model_copy(update={"a": frictionless(pair.a),
+                                                           "b": frictionless(pair.b)})
+                                   for pair in DEFAULT_PAIRS), **joints)
+    p = leg.pack(params)
+    x = leg.start_state(params, p, np.radians([4.0, -30.0, -2.0]))
+    x[leg.QD:leg.QD + 3] = (0.8, -1.0, 1.2)
+    lengths, masses, coms, inertias = (np.array(v) for v in params.segment_values())
+    rt = params.pneumatics.gas_constant_J_kgK * params.pneumatics.temperature_K
+    atm = params.pneumatics.atmospheric_pressure
+
+    def volumes(state):
+        return np.array([muscle_volume(p, leg.MUSCLE_BASES[m], leg.muscle_kinematics(
+            p, m, state[leg.Q:leg.Q + 3], state[leg.QD:leg.QD + 3])[0]) for m in range(8)])
+
+    air = x[leg.P0:leg.P0 + 8] * volumes(x) / rt  # the air in each muscle, kept
+
+    def total(state):
+        q = state[leg.Q:leg.Q + 3] + np.array([0.0, 0.0, leg.FOOT_OFFSET])
+        v = volumes(state)
+        return (energy(q, state[leg.QD:leg.QD + 3], lengths, masses, coms, inertias,
+                       params.gravity_m_s2) + np.sum(atm * v - air * rt * np.log(v)))
+
+    u, dt = (0.0,) * 4, 1e-4
+    k = [np.empty(leg.N_STATES) for _ in range(4)]
+    start, values, hip = total(x), [], []
+    for _ in range(10_000):
+        leg.rhs_into(0.0, x, u, p, k[0])
+        leg.rhs_into(0.0, x + 0.5 * dt * k[0], u, p, k[1])
+        leg.rhs_into(0.0, x + 0.5 * dt * k[1], u, p, k[2])
+        leg.rhs_into(0.0, x + dt * k[2], u, p, k[3])
+        x = x + dt / 6.0 * (k[0] + 2.0 * k[1] + 2.0 * k[2] + k[3])
+        values.append(total(x))
+        hip.append(x[leg.Q])
+    drift = max(abs(v - start) for v in values)
+    assert np.max(np.abs(x[leg.AIR0:leg.AIR0 + 8])) == 0.0  # no air moved
+    kinetic = energy(np.radians([4.0, -30.0, -2.0]) + [0.0, 0.0, leg.FOOT_OFFSET],
+                     np.array([0.8, -1.0, 1.2]), lengths, masses, coms, inertias, 0.0)
+    assert kinetic > 0.1 and np.ptp(hip) > np.radians(2.0)  # the leg swings, and trades it
+    assert drift < 1e-9 * kinetic, (drift, kinetic)
