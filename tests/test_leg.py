@@ -338,3 +338,17 @@ def test_energy_is_conserved_with_closed_valves_and_no_friction():
                      np.array([0.8, -1.0, 1.2]), lengths, masses, coms, inertias, 0.0)
     assert kinetic > 0.1 and np.ptp(hip) > np.radians(2.0)  # the leg swings, and trades it
     assert drift < 1e-9 * kinetic, (drift, kinetic)
+
+
+@pytest.mark.parametrize("command", [["tune"], ["analyse", "--out", "{tmp}/a"],
+                                     ["floor", "--out", "{tmp}/f"]])
+def test_commands_of_the_knee_say_what_takes_a_plant_scenario(command, tmp_path, capsys):
+    from pathlib import Path
+
+    from pamsim.cli import main
+
+    scenario = str(Path(__file__).resolve().parents[1] / "examples" / "leg_gait.toml")
+    argv = [command[0], scenario] + [a.format(tmp=tmp_path) for a in command[1:]]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert "plant scenario" in err and "pamsim run" in err and "Traceback" not in err

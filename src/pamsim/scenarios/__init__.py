@@ -298,8 +298,25 @@ def resolve_relative(file: str, base: Path) -> str:
         return str(base / path)
 
 
+#: What a command that takes knee scenarios says of a plant scenario.
+PLANT_SCENARIO_HERE = ("a plant scenario (kind {kind}): pamsim run, check, sweep and compare "
+                       "take it; this command takes the knee's scenarios (a [plant] table "
+                       "without kind)")
+
+
 def validate_scenario(data: dict, source: str = "<dict>") -> Scenario:
-    """Validate a scenario given as nested dicts."""
+    """Validate a scenario given as nested dicts.
+
+    Raises
+    ------
+    ConfigError
+        Naming every invalid field, or saying that ``data`` is a plant scenario
+        (:mod:`pamsim.scenarios.plant`: its ``[plant]`` names a ``kind``).
+    """
+    plant = data.get("plant") if isinstance(data, dict) else None
+    if isinstance(plant, dict) and "kind" in plant:
+        raise ConfigError(source, ["plant.kind: " + PLANT_SCENARIO_HERE.format(
+            kind=shown(plant["kind"]))])
     try:
         return Scenario.model_validate(data)
     except ValidationError as error:
