@@ -36,7 +36,10 @@ def run_cli(argv: list[str]) -> tuple[int, str, str]:
     out, err = io.StringIO(), io.StringIO()
     with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
         code = main(argv)
-    return code, out.getvalue(), err.getvalue()
+    # the compile notice of a kernel this process compiles first is no part of the answer
+    answer = "".join(line for line in err.getvalue().splitlines(keepends=True)
+                     if not line.startswith("pamsim: compiling"))
+    return code, out.getvalue(), answer
 
 
 def command_line(command: str, path: Path, out: Path) -> list[str]:

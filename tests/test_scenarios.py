@@ -96,6 +96,19 @@ def unit_of(model: type[BaseModel], name: str) -> str:
 def test_every_example_loads(path):
     if path is None:
         pytest.skip(f"no example scenarios in {EXAMPLES_DIR} yet")
+    import tomllib
+
+    from pamsim.scenarios.plant import (
+        dump_plant_scenario,
+        is_plant_scenario,
+        load_plant_scenario,
+        parse_plant_scenario,
+    )
+
+    if is_plant_scenario(tomllib.loads(path.read_text(encoding="utf-8"))):  # the leg's
+        scenario = load_plant_scenario(path)
+        assert parse_plant_scenario(dump_plant_scenario(scenario)) == scenario
+        return
     scenario = load_scenario(path)
     assert isinstance(scenario, Scenario)
     # an example states valid TOML that also survives a dump / parse cycle
