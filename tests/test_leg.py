@@ -352,3 +352,22 @@ def test_commands_of_the_knee_say_what_takes_a_plant_scenario(command, tmp_path,
     assert main(argv) == 2
     err = capsys.readouterr().err
     assert "plant scenario" in err and "pamsim run" in err and "Traceback" not in err
+
+
+def test_the_legs_defaults_are_the_shipped_example(capsys):
+    """``pamsim defaults --plant leg`` writes every field; the file loads to the run of
+    examples/leg_gait.toml, with the segments left derived (comments)."""
+    from pathlib import Path
+
+    from pamsim.cli import main
+    from pamsim.scenarios.plant import load_plant_scenario, parse_plant_scenario
+
+    assert main(["defaults", "--plant", "leg"]) == 0
+    text = capsys.readouterr().out
+    assert "# mass_kg = 7.5  (derived: Winter's table" in text
+    example = Path(__file__).resolve().parents[1] / "examples" / "leg_gait.toml"
+    written, shipped = parse_plant_scenario(text), load_plant_scenario(example)
+    assert written.plant == shipped.plant and written.controller == shipped.controller
+    assert written.simulation == shipped.simulation
+    assert written.references().rows(np.linspace(0.0, 2.0, 9)).tolist() == \
+        shipped.references().rows(np.linspace(0.0, 2.0, 9)).tolist()

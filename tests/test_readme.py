@@ -449,7 +449,11 @@ def check_printed(argv: list[str], printed: str) -> None:
         assert "valid" in printed and f"pamsim run {argv[2]} --out DIR" in printed, printed
     elif argv[1] == "defaults":
         kind = argv[argv.index("--reference") + 1] if "--reference" in argv else "sine"
-        if kind == "table":  # the file is yours to name: refused until it is
+        if "--plant" in argv and argv[argv.index("--plant") + 1] == "leg":
+            from pamsim.scenarios.plant import parse_plant_scenario
+
+            assert parse_plant_scenario(printed).spec.kind == "leg"
+        elif kind == "table":  # the file is yours to name: refused until it is
             assert "# file = " in printed
             with pytest.raises(ValueError, match="reference.file: required"):
                 parse_scenario(printed)

@@ -122,6 +122,14 @@ def _cmd_check(args) -> int:
 def _cmd_defaults(args) -> int:
     from pamsim.scenarios import dump_defaults
 
+    if args.plant == "leg":
+        from pamsim.scenarios.plant import dump_leg_defaults
+
+        if args.reference != "sine":
+            raise ValueError("--reference: the leg's defaults follow the shipped gait at every "
+                             "joint; change [reference.q_*] in the file it writes")
+        sys.stdout.write(dump_leg_defaults())
+        return 0
     sys.stdout.write(dump_defaults(args.reference))
     return 0
 
@@ -368,6 +376,9 @@ def build_parser() -> argparse.ArgumentParser:
                           default="sine",
                           help="the reference of the scenario (default: sine); a table "
                                "reference leaves its file for you to name")
+    defaults.add_argument("--plant", choices=("knee", "leg"), default="knee",
+                          help="the plant (default: the paper's knee); leg writes the leg's "
+                               "plant scenario on the shipped gait, every field written out")
     defaults.set_defaults(func=_cmd_defaults)
 
     warm = sub.add_parser("warm", help="compile the kernels of the default knee now (each "
