@@ -50,7 +50,8 @@ ROOT = Path(__file__).resolve().parents[1]
 #: The pages whose commands and snippets run here, in this order.
 PAGES = ("README.md", "docs/cli.md", "docs/usage.md", "docs/model.md", "docs/controllers.md",
          "docs/fitting.md", "docs/dynamic_fitting.md", "docs/analysis.md", "docs/studies.md",
-         "docs/engine.md", "docs/app.md", "docs/testing.md", "docs/leg.md")
+         "docs/engine.md", "docs/app.md", "docs/testing.md", "docs/leg.md",
+         "docs/sizing.md")
 #: The page that tests/test_readme_interop.py runs (it needs the gym and fmi extras).
 INTEROP_PAGES = ("docs/interop.md",)
 #: Pages whose code another test runs, as files of a user's own (by the test file).
@@ -304,6 +305,27 @@ def check_leg_gait(out: Path, which: int) -> None:
     assert_stated(figures[3], metrics["nrmse_pct"], "leg, mean")
 
 
+def check_sizing(out: Path) -> None:
+    """docs/sizing.md's paragraph on the example: the design, the valve's share, the reach
+    and the NRMSE, as pamsim size wrote them."""
+    summary = json.loads((out / "size.json").read_text())
+    text = " ".join((ROOT / "docs" / "sizing.md").read_text(encoding="utf-8").split())
+    stated = re.search(r"rest length of ([\d.]+) m and a contraction of ([\d.]+) at 0 deg, on "
+                       r"the scenario's ([\d.]+) mm pulley; .*? needs ([\d.]+) % of its "
+                       r"opening\). The reach test of `pamsim check` gives (-?[\d.]+) \.\. "
+                       r"(-?[\d.]+) deg, .*? NRMSE ([\d.]+) %", text)
+    assert stated, "docs/sizing.md states the sized example's design and NRMSE"
+    chosen, check = summary["chosen"], summary["check"]
+    assert chosen["muscle"] == "paper" and "kept" in text
+    for figure, value, where in zip(stated.groups(), (
+            chosen["rest_length_m"], chosen["initial_contraction"], chosen["pulley_radius_mm"],
+            100 * chosen["demanded_opening_with_given_valve"], *check["reachable_range_deg"],
+            check["nrmse_pct"]), ("l0", "eps0", "pulley", "valve share", "reach low",
+                                  "reach high", "NRMSE")):
+        assert_stated(figure, value, f"sizing, {where}")
+    assert check["reach_warnings"] == []
+
+
 #: Figures checked after a command: by its whole line, or by a prefix ending in ``*``.
 FIGURES = {
     "pamsim paper --out results/": check_table2,
@@ -318,6 +340,7 @@ FIGURES = {
     "pamsim analyse examples/knee_sine.toml --out analysis/": check_analysis,
     "pamsim run examples/leg_gait.toml --out leg/": lambda out: check_leg_gait(out, 0),
     "pamsim run examples/leg_gait_pid.toml --out leg-pid/": lambda out: check_leg_gait(out, 1),
+    "pamsim size examples/size_knee_70deg.toml --out sized/": check_sizing,
     "pamsim run *": check_run_metrics,
 }
 

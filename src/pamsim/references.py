@@ -224,6 +224,10 @@ class GaitReference(Params):
                                 GAIT_SOURCE, max_length=MAX_PATH_LENGTH)
     column: str = quantity("knee_angle_r", "-", "Column with the knee angle (OpenSim sign)",
                            "OpenSim: negative in flexion", max_length=200)
+    peak_deg: float | None = quantity(
+        None, "deg", "Largest flexion of the cycle: every sample scaled by this over the "
+        "file's largest (the shape kept, a taller or shorter swing); empty for the file's own",
+        "chosen in the scenario", gt=0.0, le=MAX_REFERENCE_DEG)
 
     @model_validator(mode="after")
     def _readable(self):
@@ -231,9 +235,18 @@ class GaitReference(Params):
         return self
 
     def samples_deg(self) -> np.ndarray:
-        """The held knee flexion samples over one cycle [deg] (50 for the shipped file)."""
+        """The held knee flexion samples over one cycle [deg] (50 for the shipped file),
+        scaled to ``peak_deg`` when it is given."""
         values = -_read_mot(*_file_key(self.file), self.column)
-        return values[:-1] if values.size > 1 else values
+        values = values[:-1] if values.size > 1 else values
+        if self.peak_deg is None:
+            return values
+        largest = float(np.max(values))
+        if largest <= 0.0:
+            raise ValueError(
+                f"peak_deg scales the cycle by its largest flexion, but column {self.column!r} "
+                f"never flexes (its largest flexion is {largest:.3g} deg); leave peak_deg out")
+        return values * (self.peak_deg / largest)
 
     def sample(self, t: np.ndarray) -> np.ndarray:
         """Angle [rad] at times ``t`` [s]."""

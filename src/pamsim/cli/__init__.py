@@ -186,6 +186,37 @@ def _cmd_tune(args) -> int:
     return 0
 
 
+def _cmd_size(args) -> int:
+    from pamsim.checks.files import file_kind
+    from pamsim.checks.preflight import preflight
+    from pamsim.scenarios import load_scenario
+    from pamsim.studies.size import check_sized, report_lines, size_knee, write_outputs
+
+    if file_kind(args.scenario) == "plant":
+        raise ValueError(f"{args.scenario}: a plant scenario; pamsim size sizes the knee's "
+                         "muscles, pulley and valve (a knee scenario, e.g. "
+                         "examples/size_knee_70deg.toml)")
+    scenario = load_scenario(args.scenario)
+    preflight(scenario, str(args.scenario))
+
+    def progress(done, total, name):
+        print(f"  searched {name} ({done}/{total} muscles)", file=sys.stderr, flush=True)
+
+    print(f"sizing {scenario.name}: every muscle of the catalogue, rest length, pulley and "
+          "contraction at 0 deg, then the valve", file=sys.stderr)
+    result = size_knee(scenario, margin=args.margin, cost=args.cost, muscles=args.muscle or (),
+                       pulley_mm=args.pulley_mm, progress=None if args.quiet else progress)
+    if not args.no_check:
+        print(f"checking the sized knee: the reach test of pamsim check and a run with its "
+              f"{scenario.controller.kind} controller", file=sys.stderr)
+        check_sized(result)
+        _warn(result.check["reach_warnings"])
+    print("\n".join(report_lines(result)))
+    files = write_outputs(Path(args.out), scenario, result)
+    print("wrote " + ", ".join(str(f) for f in files))
+    return 0
+
+
 def _compare_plant(args, runs, out: Path) -> int:
     """``pamsim compare`` on a plant scenario (:mod:`pamsim.studies.compare_plant`)."""
     from pamsim.studies.compare import run_label
@@ -336,6 +367,18 @@ def _bar_list(text: str) -> list[float]:
     return values
 
 
+def _range_mm(text: str) -> tuple[float, float]:
+    """``LOW:HIGH`` [mm] of --pulley-mm."""
+    parts = text.split(":")
+    try:
+        low, high = (float(v) for v in parts)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected LOW:HIGH in mm (e.g. 20:80); got {text!r}")
+    if not (math.isfinite(low) and math.isfinite(high)):
+        raise argparse.ArgumentTypeError(f"expected finite LOW:HIGH in mm; got {text!r}")
+    return low, high
+
+
 def _note_removed(paths, out: str) -> None:
     if paths:
         print(f"pamsim: removed {len(paths)} incomplete temporary file(s) that an interrupted "
@@ -414,6 +457,25 @@ def build_parser() -> argparse.ArgumentParser:
                            "within its field's allowed range; 1.1 to 1000 (default 10)")
     tune.add_argument("--out", help="folder for tune.json, tuned.toml and tune.png")
     tune.set_defaults(func=_cmd_tune)
+    size = sub.add_parser("size", help="choose the knee's muscle, rest length, pulley and valve "
+                          "that reach a scenario's reference")
+    size.add_argument("scenario", help="knee scenario (TOML) whose reference to reach")
+    size.add_argument("--out", required=True, help="folder for sized.toml, size.json and size.png")
+    size.add_argument("--margin", type=float, default=0.2,
+                      help="torque margin: the motion may need at most 1 - MARGIN of the "
+                           "full-supply torque (default 0.2)")
+    size.add_argument("--cost", choices=("volume", "air"), default="volume",
+                      help="minimise the muscles' volume (default) or the air per period")
+    size.add_argument("--pulley-mm", type=_range_mm, default=None, metavar="LOW:HIGH",
+                      help="search the pulley radius too, every 1 mm from LOW to HIGH [mm] "
+                           "(default: keep the scenario's)")
+    size.add_argument("--muscle", action="append", metavar="TOML",
+                      help="a muscle of your own for the catalogue: a [plant.muscle] table, as "
+                           "pamsim fit-static writes in muscle.toml (repeatable)")
+    size.add_argument("--no-check", action="store_true",
+                      help="skip the run of the sized scenario")
+    size.add_argument("--quiet", action="store_true", help="no progress lines")
+    size.set_defaults(func=_cmd_size)
     from pamsim.identify.cli import add_fit_static_parser
     add_fit_static_parser(sub)
     from pamsim.cli.sweep import add_sweep_parser
