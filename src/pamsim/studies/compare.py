@@ -31,7 +31,8 @@ prints, once per distinct warning with the runs it concerns. Then runs of one
 controller kind and one kind of disturbance go to the batch engine together; a
 group that fails is reported on its runs' rows and the others still finish.
 
-The results are ``compare.csv`` (one row per run, with Table II's metrics, the step
+The results are ``compare.csv`` (one row per run, its ``coordinate`` ``knee`` as a plant
+scenario's rows name theirs, with Table II's metrics, the step
 response, the valve's saturation, the air drawn from the supply, the command's
 roughness and the oscillation verdict of :func:`pamsim.checks.diagnostics.oscillation`, the
 one ``pamsim run`` reports), ``compare.png`` (NRMSE and air, as bars),
@@ -78,7 +79,10 @@ from pamsim.scenarios import (
 from pamsim.scenarios.plant import is_plant_scenario, load_plant_scenario
 from pamsim.units import normal_litres
 
-COLUMNS = ("controller", "reference", "disturbance", "rmse_deg", "mae_deg", "nrmse_pct",
+#: The tracked coordinate of every row: the knee's angle (a plant scenario's compare.csv has
+#: a row per coordinate and ``all``, :mod:`pamsim.studies.compare_plant`).
+COORDINATE = "knee"
+COLUMNS = ("controller", "reference", "disturbance", "coordinate", "rmse_deg", "mae_deg", "nrmse_pct",
            "overshoot_deg", "settling_s", "valve_saturation_pct", "air_use_NL",
            "command_rms_rate", "oscillating", "ripple_hz", "ripple_deg")
 #: Most samples of one angle trace kept for ``compare_traces.png``.
@@ -356,8 +360,9 @@ def _group_failure(error: Exception, runs: list[Run], indices: list[int], j: int
 
 
 def _failed_row(run: Run, message: str) -> dict:
-    row = {"controller": run.controller, "reference": run.reference, "disturbance": run.case}
-    return {**row, **{c: math.nan for c in COLUMNS[3:]}, "oscillating": None,
+    row = {"controller": run.controller, "reference": run.reference, "disturbance": run.case,
+           "coordinate": COORDINATE}
+    return {**row, **{c: math.nan for c in COLUMNS[4:]}, "oscillating": None,
             "failed": message}
 
 
@@ -378,7 +383,8 @@ def metrics_row(run: Run, batch, j: int, trace: bool = False) -> dict:
 
     if batch.failed[j]:
         return _failed_row(run, _run_message(batch, j))
-    row = {"controller": run.controller, "reference": run.reference, "disturbance": run.case}
+    row = {"controller": run.controller, "reference": run.reference, "disturbance": run.case,
+           "coordinate": COORDINATE}
     time = batch.time
     states, commands = batch.trajectories[j], batch.commands[j]
     reference = run.scenario.reference.sample(time)
