@@ -22,7 +22,7 @@ def section_blocks() -> list[tuple[str, str]]:
 
 def test_the_section_has_its_commands_and_snippets():
     kinds = [kind for kind, _ in section_blocks()]
-    assert kinds.count("python") == 2 and kinds.count("sh") == 3
+    assert kinds.count("python") == 3 and kinds.count("sh") == 3
 
 
 def test_the_interop_page_runs_as_written(tmp_path):

@@ -141,4 +141,56 @@ class KneeDrawing:
         return (image + 0.5).astype(np.uint8)  # rounded: every value lies in [0, 255]
 
 
-__all__ = ["FRAME_SHAPE", "KneeDrawing", "pressure_colour"]
+class LegDrawing:
+    """Draws frames of one leg (:mod:`pamsim.plants.leg`): the hip fixed at the top, the
+    thigh, shank and foot at the joint angles (:func:`pamsim.plants.leg.joint_positions`,
+    the leg facing right), and the reference's pose as a faint green figure behind it.
+
+    Parameters
+    ----------
+    shape : (int, int)
+        Frame height and width [pixels].
+    """
+
+    def __init__(self, shape: tuple[int, int] = FRAME_SHAPE):
+        self.shape = (int(shape[0]), int(shape[1]))
+        self._background = np.empty((*self.shape, 3), dtype=np.float32)
+        self._background[:] = BACKGROUND
+        self._image = np.empty_like(self._background)
+
+    def frame(self, x: np.ndarray, p: np.ndarray, reference=None) -> np.ndarray:
+        """The leg in state ``x`` with parameters ``p`` (SI), and the reference's joint
+        angles ``reference`` [rad] (hip, knee, ankle; None: not drawn), as an (H, W, 3)
+        uint8 RGB array."""
+        from pamsim.plants import leg
+
+        height, width = self.shape
+        lengths = p[leg.LENGTHS:leg.LENGTHS + 3]
+        total = float(np.sum(lengths))
+        # hanging, the leg spans its length downwards; swung, mostly forward (right)
+        scale = min(0.86 * height / total, width / (1.4 * total))
+        cx, cy = 0.4 * width, 0.07 * height
+
+        def at(point):
+            return cx + float(point[0]) * scale, cy - float(point[1]) * scale
+
+        image = self._image
+        np.copyto(image, self._background)
+        px = max(1.0, scale * 0.006)
+        _capsule(image, at((-0.12 * total, 0.0)), at((0.12 * total, 0.0)), 2.0 * px, THIGH)
+        if reference is not None and np.all(np.isfinite(reference)):
+            ghost = leg.joint_positions(p, np.asarray(reference, dtype=np.float64))
+            for a, b in zip(ghost[:-1], ghost[1:]):
+                _capsule(image, at(a), at(b), 2.4 * px, REFERENCE, 0.35)
+        q = np.asarray(x[leg.Q:leg.Q + 3], dtype=np.float64)
+        if np.all(np.isfinite(q)):
+            points = leg.joint_positions(p, q)
+            for a, b in zip(points[:-1], points[1:]):
+                _capsule(image, at(a), at(b), 3.0 * px, SHANK)
+            for point in points[:3]:
+                _capsule(image, at(point), at(point), 4.0 * px, PULLEY)
+                _capsule(image, at(point), at(point), 1.5 * px, BACKGROUND)
+        return np.clip(image + 0.5, 0.0, 255.0).astype(np.uint8)
+
+
+__all__ = ["FRAME_SHAPE", "KneeDrawing", "LegDrawing", "pressure_colour"]

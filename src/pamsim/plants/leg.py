@@ -505,6 +505,14 @@ def joint_positions(p: np.ndarray, q: np.ndarray) -> np.ndarray:
     return points
 
 
+def drawing(shape=None):
+    """The leg's frames for a Gymnasium environment's ``render_mode="rgb_array"``
+    (:class:`pamsim.envs.render.LegDrawing`): the plant protocol's optional drawing hook."""
+    from pamsim.envs.render import FRAME_SHAPE, LegDrawing
+
+    return LegDrawing(FRAME_SHAPE if shape is None else shape)
+
+
 def extra_figures(result) -> dict:
     """``{file name: figure}`` that ``pamsim run`` writes beside ``figure.png``: the leg's
     poses over its last stride, as a chronophotograph."""

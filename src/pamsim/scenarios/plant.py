@@ -308,25 +308,31 @@ def dump_plant_scenario(scenario: PlantScenario) -> str:
     return "\n".join(lines) + "\n"
 
 
-def dump_leg_defaults() -> str:
-    """The scenario ``pamsim defaults --plant leg`` prints: the default leg under its
-    model-based controller on the shipped gait for ten strides, every field written out
-    (the segments derived from the body as comments)."""
+def leg_defaults() -> PlantScenario:
+    """The default leg under its model-based controller on the shipped gait (hip, knee and
+    ankle columns, 1.1 s strides) for ten strides after the first: ``examples/leg_gait.toml``,
+    which ``pamsim defaults --plant leg`` prints."""
     from pamsim.controllers.leg_feedforward import LegFeedforwardParams
     from pamsim.params.leg import LegParams
     from pamsim.shapes import GaitShape
 
-    scenario = PlantScenario(
+    return PlantScenario(
         name="leg-gait", description="The default leg on the shipped OpenSim gait",
         plant=LegParams(), controller=LegFeedforwardParams(),
         reference={"q_hip": GaitShape(column="hip_flexion_r"),
                    "q_knee": GaitShape(column="knee_angle_r"),
                    "q_ankle": GaitShape(column="ankle_angle_r")},
         simulation=SimulationParams(duration_s=11.0))
+
+
+def dump_leg_defaults() -> str:
+    """The scenario ``pamsim defaults --plant leg`` prints: :func:`leg_defaults`, every
+    field written out (the segments derived from the body as comments)."""
+    scenario = leg_defaults()
     return ("# pamsim plant scenario: the leg, every parameter written out (pamsim defaults "
             "--plant leg).\n" + dump_plant_scenario(scenario))
 
 
 __all__ = ["AnyPlant", "PlantScenario", "dump_leg_defaults", "dump_plant_scenario",
-           "is_plant_scenario",
+           "is_plant_scenario", "leg_defaults",
            "load_plant_scenario", "parse_plant_scenario", "validate_plant_scenario"]

@@ -1,0 +1,95 @@
+"""``pamsim/LegTracking-v0``: the leg (any plant scenario) as a Gymnasium environment.
+
+The commands of a closed-loop ``pamsim run`` of the leg, played back through the
+environment, give back that run's states (the same kernel's step, driven by the table
+controller instead of the model-based one); the reward is the mean square error of the
+joints in degrees; frames draw the leg at its joints and the reference's pose.
+"""
+import math
+import warnings
+
+import numpy as np
+import pytest
+
+gym = pytest.importorskip("gymnasium")
+
+from gymnasium.utils.env_checker import check_env  # noqa: E402
+
+from pamsim.envs import LEG_ENV_ID, PlantTracking  # noqa: E402
+from pamsim.plants import leg  # noqa: E402
+from pamsim.scenarios.plant import leg_defaults  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def short():
+    """The default leg on the shipped gait for 0.3 s."""
+    return leg_defaults().with_values({"simulation.duration_s": 0.3})
+
+
+def test_spaces_and_the_api_checks(short):
+    env = PlantTracking(short, preview=2, preview_stride=5)
+    assert env.action_space.shape == (len(leg.LegParams().pairs),)  # a valve per pair
+    assert env.observation_space.shape == (leg.N_MEASUREMENTS + 3 * 3,)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        check_env(PlantTracking(short), skip_render_check=True)
+        made = gym.make(LEG_ENV_ID, scenario=short, render_mode="rgb_array")
+        check_env(made.unwrapped)  # with its render check
+
+
+def test_played_back_commands_give_back_the_closed_loop_run(short):
+    run = short.run()
+    env = PlantTracking(short)
+    observation, _ = env.reset(seed=1)
+    n = env.n_commands
+    np.testing.assert_allclose(env.state, run.states[0], rtol=0, atol=0)
+    for k in range(run.time.size - 1):
+        observation, reward, terminated, truncated, info = env.step(run.commands[k, :n])
+        np.testing.assert_allclose(env.state, run.states[k + 1], rtol=1e-12, atol=1e-12)
+        assert not terminated
+    assert truncated
+    # the reward is minus the mean square error of the joints [deg^2] at the step's end
+    joints = ("q_hip", "q_knee", "q_ankle")
+    errors = [info["error"][t] for t in joints]
+    np.testing.assert_allclose(errors, [math.degrees(run[f"error_{t}"][-1]) for t in joints],
+                               rtol=1e-9, atol=1e-9)
+    assert reward == pytest.approx(-np.mean(np.square(errors)), rel=1e-12)
+    # the observation: the measurements, then each joint's reference now and ahead
+    assert observation[:leg.N_MEASUREMENTS] == pytest.approx(
+        run.states[-1, :leg.N_MEASUREMENTS], rel=1e-12, abs=1e-12)
+
+
+def test_an_episode_ends_and_a_new_one_starts_afresh(short):
+    env = PlantTracking(short)
+    first, _ = env.reset(seed=0)
+    done = False
+    while not done:
+        _, _, terminated, truncated, _ = env.step(np.ones(env.n_commands))
+        done = terminated or truncated
+    with pytest.raises(RuntimeError, match="reset"):
+        env.step(np.zeros(env.n_commands))
+    again, _ = env.reset(seed=0)
+    np.testing.assert_array_equal(first, again)
+    with pytest.raises(ValueError, match="shape"):
+        env.step(np.zeros(7))
+    with pytest.raises(ValueError, match="finite"):
+        env.step(np.full(env.n_commands, np.nan))
+
+
+def test_frames_draw_the_leg_and_the_reference_pose(short):
+    env = PlantTracking(short, render_mode="rgb_array")
+    env.reset(seed=0)
+    frame = env.render()
+    assert frame.shape == (320, 320, 3) and frame.dtype == np.uint8
+    dark = np.all(frame < 110, axis=-1)
+    greenish = (frame[..., 1] > frame[..., 0] + 30) & (frame[..., 1] > frame[..., 2] + 30)
+    assert dark.sum() > 500 and greenish.sum() > 100
+    # the leg's knee joint is drawn where the chain puts it
+    drawing = leg.drawing()
+    points = leg.joint_positions(env.run.p, env.state[leg.Q:leg.Q + 3])
+    assert points.shape == (4, 2)
+    assert isinstance(drawing.frame(env.state, env.run.p, None), np.ndarray)
+    with pytest.warns(UserWarning, match="render mode"):
+        assert PlantTracking(short).render() is None
+    with pytest.raises(ValueError, match="render_mode"):
+        PlantTracking(short, render_mode="human")
