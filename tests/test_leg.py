@@ -2,6 +2,7 @@
 the joint PID's allocation by hand, and the shipped gait scenario."""
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -14,6 +15,8 @@ from pamsim.params.leg import (
     SegmentParams,
 )
 from pamsim.plants import leg
+
+EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 
 FREE = dict(viscous_Nms=0.0, low_deg=-180.0, high_deg=180.0)
 SHAPES_TO_THE_KNEE = {  # pamsim's Table II references as shapes of the leg's knee angle [deg]
@@ -340,8 +343,9 @@ def test_energy_is_conserved_with_closed_valves_and_no_friction():
     assert drift < 1e-9 * kinetic, (drift, kinetic)
 
 
-@pytest.mark.parametrize("command", [["tune"], ["analyse", "--out", "{tmp}/a"],
-                                     ["floor", "--out", "{tmp}/f"]])
+@pytest.mark.parametrize("command", [["analyse", "--out", "{tmp}/a"],
+                                     ["floor", "--out", "{tmp}/f"],
+                                     ["size", "--out", "{tmp}/s"]])
 def test_commands_of_the_knee_say_what_takes_a_plant_scenario(command, tmp_path, capsys):
     from pathlib import Path
 
@@ -351,7 +355,35 @@ def test_commands_of_the_knee_say_what_takes_a_plant_scenario(command, tmp_path,
     argv = [command[0], scenario] + [a.format(tmp=tmp_path) for a in command[1:]]
     assert main(argv) == 2
     err = capsys.readouterr().err
-    assert "plant scenario" in err and "pamsim run" in err and "Traceback" not in err
+    assert "plant scenario" in err and "Traceback" not in err
+    assert "pamsim run" in err or "sizes the knee" in err
+
+
+def test_tune_takes_the_leg_on_its_own_references(tmp_path, capsys):
+    """The best candidate is kept from one iteration to the next, so the tuned gains are
+    never worse than the start; tuned.toml is the leg's scenario with them, each saying
+    where it came from."""
+    from pamsim.cli import main
+    from pamsim.scenarios.plant import load_plant_scenario
+    from pamsim.studies.tune import tune
+
+    scenario = load_plant_scenario(EXAMPLES / "leg_gait_pid.toml").with_values(
+        {"simulation.duration_s": 1.1})
+    result = tune(scenario, iterations=2, population=6, seed=3)
+    assert list(result.tuned_gains) == [f"{j}.{g}" for j in ("hip", "knee", "ankle") for g in (
+        "kp_per_rad", "ki_per_rad_s", "kd_s_per_rad", "velocity_gain_s_per_rad")]
+    assert result.tuned_nrmse["scenario"] <= result.default_nrmse["scenario"] + 1e-12
+    assert result.default_nrmse["scenario"] == pytest.approx(
+        scenario.run().metrics().nrmse_pct, rel=1e-9)
+    assert main(["tune", str(EXAMPLES / "leg_gait_pid.toml"), "--references", "square"]) == 2
+    assert "own references" in capsys.readouterr().err
+    from pamsim.studies.tune import write_outputs
+
+    files = write_outputs(tmp_path, scenario, result, {"scenario": scenario.references()})
+    assert [f.name for f in files] == ["tune.json", "tuned.toml", "tune.png"]
+    tuned = load_plant_scenario(tmp_path / "tuned.toml")
+    assert tuned.controller.knee.kp_per_rad == pytest.approx(result.tuned_gains["knee.kp_per_rad"])
+    assert "tuned by pamsim tune" in (tmp_path / "tuned.toml").read_text()
 
 
 def test_the_legs_defaults_are_the_shipped_example(capsys):

@@ -144,6 +144,7 @@ def _cmd_bench(args) -> int:
 
 
 def _cmd_tune(args) -> int:
+    from pamsim.checks.files import file_kind
     from pamsim.scenarios import load_scenario
     from pamsim.studies.tune import (
         STANDARD_REFERENCES,
@@ -153,14 +154,25 @@ def _cmd_tune(args) -> int:
         write_outputs,
     )
 
-    scenario = load_scenario(args.scenario)
+    if file_kind(args.scenario) == "plant":
+        from pamsim.scenarios.plant import load_plant_scenario
+
+        scenario = load_plant_scenario(args.scenario)
+        if args.references not in (None, "scenario"):
+            raise ValueError("--references: a plant scenario is tuned on its own references "
+                             "(--references scenario); Table II's are the knee's")
+        args.references = "scenario"
+    else:
+        scenario = load_scenario(args.scenario)
     references = {}
     chosen = args.references
     if chosen is None:  # the scenario's own reference if it names one, else Table II's four
         chosen = "scenario" if "reference" in scenario.model_fields_set else \
             ",".join(STANDARD_REFERENCES)
     for name in [n.strip() for n in chosen.split(",") if n.strip()]:
-        if name == "scenario":
+        if name == "scenario" and hasattr(scenario, "references"):
+            references["scenario"] = scenario.references()
+        elif name == "scenario":
             references[scenario.reference.kind] = scenario.reference
         elif name in STANDARD_REFERENCES:
             references[name] = STANDARD_REFERENCES[name]

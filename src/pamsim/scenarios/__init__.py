@@ -299,9 +299,9 @@ def resolve_relative(file: str, base: Path) -> str:
 
 
 #: What a command that takes knee scenarios says of a plant scenario.
-PLANT_SCENARIO_HERE = ("a plant scenario (kind {kind}): pamsim run, check, sweep and compare "
-                       "take it; this command takes the knee's scenarios (a [plant] table "
-                       "without kind)")
+PLANT_SCENARIO_HERE = ("a plant scenario (kind {kind}): pamsim run, check, sweep, compare "
+                       "and tune take it; this command takes the knee's scenarios (a [plant] "
+                       "table without kind)")
 
 
 def validate_scenario(data: dict, source: str = "<dict>") -> Scenario:

@@ -263,10 +263,13 @@ def load_plant_scenario(path: str | Path) -> PlantScenario:
     return parse_plant_scenario(read_config_text(path), str(path), base=path.parent)
 
 
-def dump_plant_scenario(scenario: PlantScenario) -> str:
+def dump_plant_scenario(scenario: PlantScenario, sources: dict[str, str] | None = None) -> str:
     """The scenario as TOML that :func:`load_plant_scenario` reads back to the same run; a
     value the plant derives (its ``derived_values()``, e.g. the leg's segments from the
-    body) is a comment with its value, so that it stays derived."""
+    body) is a comment with its value, so that it stays derived. ``sources`` (``{dotted
+    key: text}``) says where a value came from, as a comment on its line (``pamsim tune``
+    writes its gains so)."""
+    sources = sources or {}
     data = scenario.table()
     derive = getattr(scenario.plant, "derived_values", None)
     derived = {f"plant.{key}": value for key, value in (derive() if derive else {}).items()}
@@ -290,7 +293,8 @@ def dump_plant_scenario(scenario: PlantScenario) -> str:
             elif value is None:
                 lines.append(f"# {key} =   (empty)")
             else:
-                lines.append(f"{key} = {toml_value(value)}")
+                note = sources.get(f"{name}.{key}")
+                lines.append(f"{key} = {toml_value(value)}" + (f"  # {note}" if note else ""))
         for key, value in values.items():
             if isinstance(value, dict):
                 table(f"{name}.{key}", value)

@@ -213,8 +213,16 @@ def _score(nrmse: np.ndarray, objective: str) -> np.ndarray:
     return values.max(axis=-1) if objective == "worst" else values.mean(axis=-1)
 
 
+def is_plant(scenario) -> bool:
+    """Whether ``scenario`` is a plant scenario (:mod:`pamsim.scenarios.plant`)."""
+    from pamsim.scenarios.plant import PlantScenario
+
+    return isinstance(scenario, PlantScenario)
+
+
 def _evaluate(scenario: Scenario, gains: np.ndarray, references: list) -> np.ndarray:
-    """NRMSE [%] of each candidate (rows of ``gains``) on each reference: (n, r)."""
+    """NRMSE [%] of each candidate (rows of ``gains``) on each reference: (n, r); for a
+    plant that tracks several coordinates, the mean NRMSE of those whose reference moves."""
     base = scenario.controller
     names = tunable(base)
     low, high = np.array([gain_range(base, n) for n in names]).T
@@ -225,6 +233,11 @@ def _evaluate(scenario: Scenario, gains: np.ndarray, references: list) -> np.nda
             controllers.append(candidate)
             refs.append(reference)
     s = scenario.simulation
+    if is_plant(scenario):
+        batch = simulate_batch(scenario.plant, controllers, refs, duration=s.duration_s,
+                               time_step=s.time_step_s, method=s.method,
+                               start=scenario.start_values(), pressure_margin=s.pressure_margin)
+        return batch.metrics[:, 2].reshape(len(gains), len(references))
     batch = simulate_batch(scenario.plant, controllers, refs, duration=s.duration_s,
                            time_step=s.time_step_s, method=s.method, start=scenario.start,
                            pressure_margin=s.pressure_margin,
@@ -269,7 +282,10 @@ def tune_pid(scenario: Scenario, references: dict | None = None, *, objective: s
     if problem is not None:
         raise ValueError(f"span {problem}")
     span = float(span)
-    references = dict(STANDARD_REFERENCES if references is None else references)
+    if references is None:
+        references = ({"scenario": scenario.references()} if is_plant(scenario)
+                      else STANDARD_REFERENCES)
+    references = dict(references)
     names, refs = tuple(references), list(references.values())
     gains = tunable(scenario.controller)
     if not gains:
@@ -420,6 +436,41 @@ def plot_tuning(scenario: Scenario, result: TuneResult, references: dict):
     return fig
 
 
+def plot_plant_tuning(scenario, result: TuneResult):
+    """Each tracked coordinate of a plant scenario with the start and the tuned gains."""
+    from pamsim.plots import _figure
+
+    tuned = tuned_scenario(scenario, result)
+    tracked = scenario.spec.tracked
+    fig, axes = _figure(len(tracked), size=(8.0, 2.2 * len(tracked) + 0.6))
+    runs = {}
+    for label, case in (("start gains", scenario), ("tuned gains", tuned)):
+        try:
+            runs[label] = case.run()
+        except (SimulationError, ValueError):
+            runs[label] = None
+    names = [f"error_{t.name}" if len(tracked) > 1 else "error" for t in tracked]
+    for ax, t, error_name in zip(axes[:, 0], tracked, names):
+        first = next((r for r in runs.values() if r is not None), None)
+        if first is not None:
+            reference = first[t.name] + first[error_name]
+            ax.plot(first.time, t.display_scale * reference, color="0.3", lw=1.2,
+                    label="reference")
+        for (label, run), style in zip(runs.items(), ("C1--", "C0")):
+            if run is not None:
+                nrmse = run.metrics().coordinates[t.name].nrmse_pct
+                shown = "-" if nrmse is None else f"{nrmse:.2f} %"
+                ax.plot(run.time, t.display_scale * run[t.name], style, lw=1.0,
+                        label=f"{label} (NRMSE {shown})")
+        ax.set_ylabel(f"{t.name} [{t.display_unit}]")
+        ax.grid(alpha=0.3)
+        ax.legend(loc="best", fontsize=7)
+    axes[-1, 0].set_xlabel("time [s]")
+    fig.suptitle(f"{scenario.controller.kind} tuning ({result.objective} NRMSE over the "
+                 "coordinates)", fontsize=10)
+    return fig
+
+
 def write_outputs(out: Path, scenario: Scenario, result: TuneResult,
                   references: dict | None = None) -> list[Path]:
     """``tune.json``, ``tuned.toml`` (the scenario with the tuned gains, each saying it was
@@ -428,8 +479,14 @@ def write_outputs(out: Path, scenario: Scenario, result: TuneResult,
     from pamsim.io import atomic_write_text, json_text
     from pamsim.plots import save_figure
 
-    text = dump_scenario(tuned_scenario(scenario, result), tuned_sources(result))
-    figure = plot_tuning(scenario, result, references) if references else None
+    if is_plant(scenario):
+        from pamsim.scenarios.plant import dump_plant_scenario
+
+        text = dump_plant_scenario(tuned_scenario(scenario, result), tuned_sources(result))
+        figure = plot_plant_tuning(scenario, result) if references else None
+    else:
+        text = dump_scenario(tuned_scenario(scenario, result), tuned_sources(result))
+        figure = plot_tuning(scenario, result, references) if references else None
     files = [atomic_write_text(out / "tune.json", json_text(result.as_dict())),
              atomic_write_text(out / "tuned.toml", text)]
     if figure is not None:
