@@ -288,9 +288,18 @@ def test_energy_is_conserved_with_closed_valves_and_no_friction():
     braid's virtual work, consistent with its volume law): the chain's energy plus each
     muscle's air energy ``p_atm V - m R T ln V`` stays constant to 1e-9 relative of the
     energy exchanged while the leg swings (RK4 at 0.1 ms, 1 s)."""
+    from pamsim.params.leg import DEFAULT_PAIRS
+
+    joints = {j: LegJointParams(**FREE, neutral_deg=getattr(LegParams(), j).neutral_deg)
+              for j in ("hip", "knee", "ankle")}
+    _assert_energy_conserved(LegParams(pairs=DEFAULT_PAIRS, **joints))
+
+
+def _assert_energy_conserved(params):
+    """Closed valves, no friction, isothermal air, Chou-Hannaford (the body of the test
+    above, for any leg whose joints are free over +-180 deg or whose levers allow less)."""
     from pamsim.laws.chain import energy
     from pamsim.params import MuscleParams
-    from pamsim.params.leg import DEFAULT_PAIRS
     from pamsim.plants.muscle import muscle_volume
 
     smooth = MuscleParams(static_law="chou-hannaford",
@@ -300,11 +309,12 @@ def test_energy_is_conserved_with_closed_valves_and_no_friction():
         return side.model_copy(update={"muscle": smooth.model_copy(
             update={"radius_mm": side.muscle.radius_mm})})
 
-    joints = {j: LegJointParams(**FREE, neutral_deg=getattr(LegParams(), j).neutral_deg)
-              for j in ("hip", "knee", "ankle")}
-    params = LegParams(pairs=tuple(pair.model_copy(update={"a": frictionless(pair.a),
-                                                           "b": frictionless(pair.b)})
-                                   for pair in DEFAULT_PAIRS), **joints)
+    params = params.model_copy(update={
+        "pairs": tuple(pair.model_copy(update={"a": frictionless(pair.a),
+                                               "b": frictionless(pair.b)})
+                       for pair in params.pairs),
+        **{j: getattr(params, j).model_copy(update={"viscous_Nms": 0.0})
+           for j in ("hip", "knee", "ankle")}})
     p = leg.pack(params)
     x = leg.start_state(params, p, np.radians([4.0, -30.0, -2.0]))
     x[leg.QD:leg.QD + 3] = (0.8, -1.0, 1.2)
@@ -403,3 +413,81 @@ def test_the_legs_defaults_are_the_shipped_example(capsys):
     assert written.simulation == shipped.simulation
     assert written.references().rows(np.linspace(0.0, 2.0, 9)).tolist() == \
         shipped.references().rows(np.linspace(0.0, 2.0, 9)).tolist()
+
+
+def _levers():
+    """examples/leg_levers.toml: the default leg, its knee pair on levers (the extensor
+    250 mm up the thigh to 50 mm on the shank at 80 deg, the flexor to 64 mm at 120 deg)."""
+    from pamsim.scenarios.plant import load_plant_scenario
+
+    scenario = load_plant_scenario(EXAMPLES / "leg_levers.toml")
+    default = LegParams().pairs
+    assert [scenario.plant.pairs[k] == default[k] for k in range(4)] == [True, False, True, True]
+    return scenario
+
+
+def test_a_lever_by_hand_and_its_arm_is_the_paths_derivative():
+    """a = 300 mm, b = 50 mm, 90 deg at neutral: the path is sqrt(a^2 + b^2) and the arm
+    a b / sqrt(a^2 + b^2); 30 deg further (60 deg at the axis) sqrt(a^2 + b^2 - a b) and
+    a b sin(60 deg) / L; the compiled plant's arm and path are those, and the arm is
+    -dL/dq (central differences)."""
+    from pamsim.params.leg import LeverParams
+
+    lever = LeverParams(proximal_mm=300.0, distal_mm=50.0, angle_deg=90.0)
+    a, b = 0.3, 0.05
+    assert lever.path(0.0) == pytest.approx(math.hypot(a, b), rel=1e-14)
+    assert lever.arm(0.0) == pytest.approx(a * b / math.hypot(a, b), rel=1e-14)
+    at = math.radians(30.0)
+    path = math.sqrt(a * a + b * b - a * b)
+    assert lever.path(at) == pytest.approx(path, rel=1e-14)
+    assert lever.arm(at) == pytest.approx(a * b * math.sin(math.radians(60.0)) / path,
+                                          rel=1e-14)
+    for direction in ("positive", "negative"):
+        lever = LeverParams(proximal_mm=250.0, distal_mm=64.0, angle_deg=120.0,
+                            direction=direction)
+        for offset in (-1.0, -0.2, 0.0, 0.4):
+            h = 1e-6
+            slope = (lever.path(offset + h) - lever.path(offset - h)) / (2 * h)
+            assert lever.arm(offset) == pytest.approx(-slope, rel=1e-8)
+    plant = _levers().plant
+    p = leg.pack(plant)
+    flexor = plant.pairs[1].b.lever_knee
+    neutral = plant.knee.neutral
+    for q in (-1.8, -0.6, 0.05):
+        assert leg.muscle_arm(p, 3, 1, q) == pytest.approx(flexor.arm(q - neutral), rel=1e-13)
+        eps, _ = leg.muscle_kinematics(p, 3, np.array([0.0, q, 0.0]), np.zeros(3))
+        rest = plant.pairs[1].b.muscle.rest_length_m
+        expected = plant.pairs[1].b.initial_contraction + (
+            flexor.path(0.0) - flexor.path(q - neutral)) / rest
+        assert eps == pytest.approx(expected, rel=1e-12)
+
+
+def test_levers_are_checked():
+    from pamsim.params import MuscleParams
+    from pamsim.params.leg import LegMuscleParams, LeverParams
+
+    with pytest.raises(ValueError, match="pulley or a lever, not both"):
+        LegMuscleParams(muscle=MuscleParams(), arm_knee_mm=50.0, lever_knee=LeverParams())
+    pairs = list(LegParams().pairs)
+    extensor = pairs[1].a.model_copy(update={"arm_knee_mm": 0.0, "lever_knee": LeverParams(
+        angle_deg=90.0)})
+    pairs[1] = pairs[1].model_copy(update={"a": extensor})
+    with pytest.raises(ValueError, match="lever_knee: at the knee's low end .* cross the joint"):
+        LegParams.model_validate({**LegParams().model_dump(), "pairs": [
+            p.model_dump() for p in pairs]})
+
+
+def test_a_leg_on_levers_keeps_its_energy_and_tracks_the_gait():
+    """The lever's arm is its path's derivative, so with closed valves and no friction the
+    energy of a leg whose knee pair is on levers is conserved (as on pulleys); under the
+    model-based controller, which reads the arms at the measured angles, it tracks the
+    shipped gait as the pulleys do (mean NRMSE within 0.5 % of theirs)."""
+    from pamsim.scenarios.plant import load_plant_scenario
+
+    pulleys = load_plant_scenario(EXAMPLES / "leg_gait.toml")
+    levers = _levers()
+    _assert_energy_conserved(levers.plant)
+    short = {"simulation.duration_s": 3.3}
+    on_levers = levers.with_values(short).run().metrics().nrmse_pct
+    on_pulleys = pulleys.with_values(short).run().metrics().nrmse_pct
+    assert abs(on_levers - on_pulleys) < 0.5, (on_levers, on_pulleys)

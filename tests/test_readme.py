@@ -609,6 +609,13 @@ def test_readme_scenario_snippets_are_valid():
     from pamsim.scenarios.plant import is_plant_scenario, parse_plant_scenario
 
     for page, text in snippets:
+        first = text.splitlines()[0]
+        if first.startswith("# excerpt of "):  # lines of a shipped file, which is valid
+            source = ROOT / first.removeprefix("# excerpt of ").strip()
+            whole = source.read_text(encoding="utf-8")
+            for line in text.splitlines()[1:]:
+                assert line in whole.splitlines(), f"{page}: {line!r} is not in {source}"
+            text = whole
         if is_plant_scenario(tomllib.loads(text)):  # a plant of pamsim's own (the leg)
             parse_plant_scenario(text, source=page)
         else:

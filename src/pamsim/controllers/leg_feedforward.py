@@ -135,9 +135,10 @@ def pressure_differences(reference, measurement, model, regularisation, target):
             slope = (muscle_block.static_force(model, base, gauge + step, eps)
                      - muscle_block.static_force(model, base, gauge - step, eps)) / (2.0 * step)
             for j in range(N_JOINTS):
-                arm = model[leg.ATTACH_BASES[m] + leg.ARM_HIP + j]
-                if model[leg.JOINT_BASES[j] + leg.LOCKED] != 0.0 or arm == 0.0:
+                if (model[leg.JOINT_BASES[j] + leg.LOCKED] != 0.0
+                        or model[leg.ATTACH_BASES[m] + leg.ARM_HIP + j] == 0.0):
                     continue
+                arm = leg.muscle_arm(model, m, j, q[j])
                 needed[j] -= arm * force
                 A[j, k] += arm * slope if side == 0 else -arm * slope
     for j in range(N_JOINTS):

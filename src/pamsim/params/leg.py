@@ -19,7 +19,7 @@ them; derived values stay derived (a file pamsim writes shows them as comments).
 from __future__ import annotations
 
 import math
-from typing import ClassVar
+from typing import ClassVar, Literal
 
 from pydantic import field_validator, model_validator
 
@@ -96,12 +96,58 @@ class LegJointParams(Params):
         return math.radians(self.neutral_deg)
 
 
+class LeverParams(Params):
+    """A muscle crossing a joint between two attachment points instead of on a pulley.
+
+    One point is ``proximal_mm`` from the joint's axis on one segment, the other
+    ``distal_mm`` from it on the other; ``angle_deg`` is the angle at the axis between them
+    at the joint's neutral angle. The muscle's path across the joint is the straight line
+    between them, ``L = sqrt(a^2 + b^2 - 2 a b cos(gamma))``, with ``gamma = angle -
+    s (q - q_neutral)`` (``s`` = +1 for ``direction = "positive"``: the muscle shortens as
+    the joint angle grows), and its moment arm ``-dL/dq = s a b sin(gamma) / L`` changes
+    with the angle (the law of cosines: e.g. Hawkins & Hull 1990 for muscle paths between
+    attachment points). ``gamma`` must stay within 0..180 deg over the joint's range (the
+    line may not cross the axis).
+    """
+
+    proximal_mm: float = quantity(300.0, "mm", "Distance of one attachment from the joint's "
+                                  "axis", "chosen in the scenario", gt=0.0, le=1000.0)
+    distal_mm: float = quantity(50.0, "mm", "Distance of the other attachment from the axis",
+                                "chosen in the scenario", gt=0.0, le=1000.0)
+    angle_deg: float = quantity(90.0, "deg", "Angle at the axis between the attachments at "
+                                "the joint's neutral angle", "chosen in the scenario", gt=0.0,
+                                lt=180.0)
+    direction: Literal["positive", "negative"] = quantity(
+        "positive", "-", "The muscle shortens as the joint angle grows (positive: a hip "
+        "flexor, a knee extensor, an ankle dorsiflexor) or falls (negative)",
+        "chosen in the scenario")
+
+    @property
+    def sign(self) -> float:
+        """+1 for ``positive``, -1 for ``negative``."""
+        return 1.0 if self.direction == "positive" else -1.0
+
+    def path(self, offset: float) -> float:
+        """Length [m] of the path across the joint at ``offset = q - q_neutral`` [rad]."""
+        a, b = 1e-3 * self.proximal_mm, 1e-3 * self.distal_mm
+        gamma = math.radians(self.angle_deg) - self.sign * offset
+        return math.sqrt(a * a + b * b - 2.0 * a * b * math.cos(gamma))
+
+    def arm(self, offset: float) -> float:
+        """Signed moment arm [m] at ``offset = q - q_neutral`` [rad]: ``-dL/dq``."""
+        a, b = 1e-3 * self.proximal_mm, 1e-3 * self.distal_mm
+        gamma = math.radians(self.angle_deg) - self.sign * offset
+        return self.sign * a * b * math.sin(gamma) / self.path(offset)
+
+
 class LegMuscleParams(Params):
     """One muscle of a pair: its muscle, its moment arm at each joint, its contraction.
 
     A moment arm is signed: positive when the muscle shortens as the joint angle grows, so
     that its tension turns the joint towards larger angles (a hip flexor, a knee
-    extensor, an ankle dorsiflexor); zero where it does not span the joint.
+    extensor, an ankle dorsiflexor); zero where it does not span the joint. At a joint
+    with a ``lever_<joint>`` table the muscle crosses between attachment points
+    (:class:`LeverParams`), its arm changing with the angle, instead of on a pulley.
     """
 
     muscle: MuscleParams = MuscleParams()
@@ -111,6 +157,15 @@ class LegMuscleParams(Params):
                                   ge=-300.0, le=300.0)
     arm_ankle_mm: float = quantity(0.0, "mm", "Moment arm at the ankle (signed)", SIZING,
                                    ge=-300.0, le=300.0)
+    lever_hip: LeverParams | None = quantity(
+        None, "-", "Attachment points across the hip instead of a pulley; empty for the "
+        "pulley (arm_hip_mm)", "chosen in the scenario")
+    lever_knee: LeverParams | None = quantity(
+        None, "-", "Attachment points across the knee instead of a pulley; empty for the "
+        "pulley (arm_knee_mm)", "chosen in the scenario")
+    lever_ankle: LeverParams | None = quantity(
+        None, "-", "Attachment points across the ankle instead of a pulley; empty for the "
+        "pulley (arm_ankle_mm)", "chosen in the scenario")
     initial_contraction: float = quantity(
         0.15, "-", "Contraction at the joints' neutral angles",
         "as the paper's knee: about half the slack contraction, so the muscle pulls over the "
@@ -132,15 +187,28 @@ class LegMuscleParams(Params):
         return self.arm_ankle_mm * 1e-3
 
     @property
+    def levers(self) -> tuple[LeverParams | None, LeverParams | None, LeverParams | None]:
+        """The lever tables at hip, knee and ankle (None: a pulley, or not spanned)."""
+        return (self.lever_hip, self.lever_knee, self.lever_ankle)
+
+    @property
     def arms(self) -> tuple[float, float, float]:
-        """Moment arms at hip, knee and ankle [m]."""
-        return (self.arm_hip, self.arm_knee, self.arm_ankle)
+        """Moment arms at hip, knee and ankle [m], a lever's at the joint's neutral angle."""
+        return tuple(lever.arm(0.0) if lever is not None else arm
+                     for lever, arm in zip(self.levers, (self.arm_hip, self.arm_knee,
+                                                         self.arm_ankle)))
 
     @model_validator(mode="after")
     def _spans_a_joint(self):
+        for joint, lever, arm in zip(JOINTS, self.levers, (self.arm_hip_mm, self.arm_knee_mm,
+                                                           self.arm_ankle_mm)):
+            if lever is not None and arm != 0.0:
+                raise ValueError(f"lever_{joint} and arm_{joint}_mm: a muscle crosses the "
+                                 f"{joint} on a pulley or a lever, not both; set arm_{joint}_mm "
+                                 "= 0 or leave lever_" + joint + " out")
         if not any(self.arms):
             raise ValueError("the muscle spans no joint: give at least one of arm_hip_mm, "
-                             "arm_knee_mm, arm_ankle_mm")
+                             "arm_knee_mm, arm_ankle_mm or a lever table")
         if not 0.0 < self.initial_contraction < self.muscle.slack_contraction:
             raise ValueError(f"initial_contraction must be in (0, "
                              f"{self.muscle.slack_contraction:.4f}), the slack contraction of "
@@ -218,6 +286,27 @@ class LegParams(Params):
             raise ValueError(f"pairs: each pair needs its own name; got {names}")
         return self
 
+    @model_validator(mode="after")
+    def _levers_clear_the_axis(self):
+        """A lever's angle at the axis stays within 0..180 deg over its joint's range."""
+        for k, pair in enumerate(self.pairs):
+            for side in ("a", "b"):
+                muscle = getattr(pair, side)
+                for joint, lever, limits in zip(JOINTS, muscle.levers, self.joints):
+                    if lever is None:
+                        continue
+                    for end in (limits.low_deg, limits.high_deg):
+                        gamma = lever.angle_deg - lever.sign * (end - limits.neutral_deg)
+                        if not 0.0 < gamma < 180.0:
+                            raise ValueError(
+                                f"pairs[{k}].{side}.lever_{joint}: at the {joint}'s "
+                                f"{'low' if end == limits.low_deg else 'high'} end ({end:g} "
+                                f"deg) the angle at the axis would be {gamma:g} deg (angle_deg "
+                                f"{lever.angle_deg:g} - (q - neutral_deg), for direction "
+                                f"{lever.direction}): the muscle's line would cross the joint; "
+                                "it must stay within 0..180 deg over the range")
+        return self
+
     def segment_values(self):
         """``(lengths, masses, coms, inertias)`` of thigh, shank, foot [SI]: a field's
         value where given, else Winter's for this body."""
@@ -265,4 +354,4 @@ class LegParams(Params):
 
 
 __all__ = ["DEFAULT_PAIRS", "JOINTS", "MAX_PAIRS", "SEGMENTS", "LegJointParams",
-           "LegMuscleParams", "LegPairParams", "LegParams", "SegmentParams"]
+           "LegMuscleParams", "LeverParams", "LegPairParams", "LegParams", "SegmentParams"]

@@ -64,7 +64,14 @@ N_MEASUREMENTS = 6 + N_MUSCLES
 FOOT_OFFSET = 0.5 * math.pi
 
 MUSCLE = muscle_block.MUSCLE
-ATTACH = Layout.of(LegMuscleParams)
+ATTACH = Layout.of(LegMuscleParams, derived=tuple(
+    (f"lever_{what}_{j}", unit, f"{doc} at the {j} (0 without a lever)")
+    for j in JOINTS for what, unit, doc in (
+        ("flag", "-", "1 for a lever"), ("proximal", "m", "distance a of one attachment"),
+        ("distal", "m", "distance b of the other"), ("angle", "rad", "angle at the axis at "
+                                                    "the neutral angle"),
+        ("sign", "-", "+1 when the muscle shortens as the angle grows, else -1"),
+        ("path0", "m", "path length across the joint at the neutral angle"))))
 JOINT = Layout.of(LegJointParams, derived=(("locked_flag", "-", "1 for a locked joint"),))
 VALVE_BLOCK = Layout.of(ValveParams, derived=(
     ("flow_gain", "s/m", "C sqrt(2 / (R T)) of the orifice law"),
@@ -100,6 +107,10 @@ VALVE_BASES = tuple(LAYOUT.offset(f"valve_{k}") for k in range(MAX_PAIRS))
 JOINT_BASES = tuple(LAYOUT.offset(j) for j in JOINTS)
 ARM_HIP, ARM_KNEE, ARM_ANKLE, EPS0 = ATTACH.get("arm_hip", "arm_knee", "arm_ankle",
                                                  "initial_contraction")
+#: Offset of each joint's lever block in a muscle's attachment block: flag, a, b, angle at
+#: the neutral angle, sign, path length at the neutral angle.
+LEVER = tuple(ATTACH[f"lever_flag_{j}"] for j in JOINTS)
+LEVER_A, LEVER_B, LEVER_ANGLE, LEVER_SIGN, LEVER_PATH0 = 1, 2, 3, 4, 5
 LOW, HIGH, NEUTRAL, VISCOUS, STOP_K, STOP_D, LOCKED = JOINT.get(
     "low", "high", "neutral", "viscous_Nms", "stop_stiffness_Nm", "stop_damping_Nms",
     "locked_flag")
@@ -130,6 +141,13 @@ def pack(leg: LegParams) -> np.ndarray:
             name = f"{k}{side}"
             MUSCLE.fill(p, muscle.muscle, LAYOUT.offset(f"muscle_{name}"))
             ATTACH.fill(p, muscle, LAYOUT.offset(f"attach_{name}"))
+            for j, lever in enumerate(muscle.levers):
+                if lever is not None:
+                    base = LAYOUT.offset(f"attach_{name}") + LEVER[j]
+                    p[base:base + 6] = (1.0, 1e-3 * lever.proximal_mm, 1e-3 * lever.distal_mm,
+                                        math.radians(lever.angle_deg), lever.sign,
+                                        lever.path(0.0))
+                    p[LAYOUT.offset(f"attach_{name}") + ARM_HIP + j] = lever.arm(0.0)
         VALVE_BLOCK.fill(p, pair.valve, VALVE_BASES[k])
         p[VALVE_BASES[k] + ACTIVE] = 1.0
     for k in range(len(leg.pairs), MAX_PAIRS):  # empty slots: a valid muscle that never moves
@@ -174,8 +192,33 @@ def inputs_of(applied):
 
 
 @njit(cache=True, error_model="numpy")
+def lever_path_and_arm(p, lever, offset):
+    """Path length [m] across a joint between a lever's attachment points and its signed
+    moment arm ``-dL/dq`` [m], at ``offset = q - q_neutral`` [rad] (the law of cosines,
+    :class:`pamsim.params.leg.LeverParams`); ``lever`` is the slot of its flag."""
+    a, b = p[lever + LEVER_A], p[lever + LEVER_B]
+    sign = p[lever + LEVER_SIGN]
+    gamma = p[lever + LEVER_ANGLE] - sign * offset
+    path = math.sqrt(a * a + b * b - 2.0 * a * b * math.cos(gamma))
+    return path, sign * a * b * math.sin(gamma) / path
+
+
+@njit(cache=True, error_model="numpy")
+def muscle_arm(p, m, j, qj):
+    """Signed moment arm [m] of muscle slot ``m`` at joint ``j`` at angle ``qj``: its
+    pulley's, or its lever's at that angle (0 where it does not span the joint)."""
+    a = ATTACH_BASES[m]
+    lever = a + LEVER[j]
+    if p[lever] != 0.0:
+        return lever_path_and_arm(p, lever, qj - p[JOINT_BASES[j] + NEUTRAL])[1]
+    return p[a + ARM_HIP + j]
+
+
+@njit(cache=True, error_model="numpy")
 def muscle_kinematics(p, m, q, qd):
-    """``(eps, eps_rate)`` of muscle slot ``m`` at joint angles ``q`` and rates ``qd``."""
+    """``(eps, eps_rate)`` of muscle slot ``m`` at joint angles ``q`` and rates ``qd``: the
+    shortening of its path over each joint it spans (a pulley's ``r (q - q_neutral)``, a
+    lever's ``L(q_neutral) - L(q)``) over its rest length."""
     a = ATTACH_BASES[m]
     length = p[MUSCLE_BASES[m] + REST_LENGTH]
     travel = 0.0
@@ -183,7 +226,12 @@ def muscle_kinematics(p, m, q, qd):
     for j in range(N_JOINTS):
         arm = p[a + ARM_HIP + j]
         if arm != 0.0:
-            travel += arm * (q[j] - p[JOINT_BASES[j] + NEUTRAL])
+            lever = a + LEVER[j]
+            if p[lever] != 0.0:
+                path, arm = lever_path_and_arm(p, lever, q[j] - p[JOINT_BASES[j] + NEUTRAL])
+                travel += p[lever + LEVER_PATH0] - path
+            else:
+                travel += arm * (q[j] - p[JOINT_BASES[j] + NEUTRAL])
             travel_rate += arm * qd[j]
     return p[a + EPS0] + travel / length, travel_rate / length
 
@@ -199,9 +247,8 @@ def joint_torques_into(x, p, tau):
         force = muscle_block.muscle_force(p, MUSCLE_BASES[m], x[P0 + m] - p[P_ATM], eps, rate)
         a = ATTACH_BASES[m]
         for j in range(N_JOINTS):
-            arm = p[a + ARM_HIP + j]
-            if arm != 0.0:
-                tau[j] += arm * force
+            if p[a + ARM_HIP + j] != 0.0:
+                tau[j] += muscle_arm(p, m, j, q[j]) * force
 
 
 @njit(cache=True, error_model="numpy")
