@@ -27,10 +27,12 @@ SHAPES_TO_THE_KNEE = {  # pamsim's Table II references as shapes of the leg's kn
 }
 
 
-def knee_as_leg():
+def knee_as_leg(layout: str = "5/3"):
     """The paper's knee as a leg: hip and ankle locked, a massless foot, the knee's shank
-    (its inertia about the knee m l^2 / 3) and one pair on a 40 mm pulley."""
+    (its inertia about the knee m l^2 / 3) and one pair on a 40 mm pulley, on one 5/3 valve
+    or (``layout = "3/3-pair"``) one 3/3 valve per muscle."""
     from pamsim import KneeParams
+    from pamsim.params import ValveParams
 
     j = KneeParams().joint
     muscle = dict(initial_contraction=j.initial_contraction)
@@ -44,7 +46,8 @@ def knee_as_leg():
         ankle=LegJointParams(locked=True, **FREE),
         pairs=(LegPairParams(name="knee",
                              a=LegMuscleParams(arm_knee_mm=j.pulley_radius_mm, **muscle),
-                             b=LegMuscleParams(arm_knee_mm=-j.pulley_radius_mm, **muscle)),),
+                             b=LegMuscleParams(arm_knee_mm=-j.pulley_radius_mm, **muscle),
+                             valve=ValveParams(layout=layout)),),
         gravity_m_s2=j.gravity_m_s2)
 
 
@@ -85,6 +88,37 @@ def test_the_leg_with_hip_and_ankle_locked_is_the_paper_knee():
         np.testing.assert_allclose(result["p_0a"], knee["p_flexor"], rtol=1e-12)
         np.testing.assert_allclose(result["p_0b"], knee["p_extensor"], rtol=1e-12)
         assert np.all(result["q_hip"] == 0.0) and np.all(result["q_ankle"] == 0.0)
+
+
+def test_a_pair_on_two_3_3_valves_is_the_knees_3_3_pair():
+    """With one 3/3 valve per muscle (two commands: u on the first muscle's, -u on the
+    second's, as the knee's PID drives its 3/3 pair), the leg's knee follows the knee plant
+    on its "3/3-pair" valves to 1e-9 deg on the sine and the square; the commands are two,
+    each the knee's."""
+    from pamsim import simulate
+    from pamsim.controllers.joint_pid import JointGains, JointPIDParams
+    from pamsim.scenarios import paper_scenarios
+    from pamsim.shapes import ConstantShape, CoordinateReferences, SineShape, SquareShape
+
+    plant = knee_as_leg("3/3-pair")
+    assert leg.n_commands(leg.pack(plant)) == 2
+    for name, kind in (("sine", SineShape), ("square", SquareShape)):
+        scenario = paper_scenarios()[name].with_values({"plant.valve.layout": "3/3-pair"})
+        pid = scenario.controller
+        gains = JointGains(kp_per_rad=pid.kp_per_rad, ki_per_rad_s=pid.ki_per_rad_s,
+                           kd_s_per_rad=pid.kd_s_per_rad, velocity_gain_s_per_rad=0.0)
+        knee = scenario.run()
+        table = dict(SHAPES_TO_THE_KNEE[name])
+        table.pop("kind")
+        references = CoordinateReferences(
+            ("q_hip", "q_knee", "q_ankle"), (ConstantShape(value=0.0), kind(**table),
+                                             ConstantShape(value=0.0)), (180.0 / math.pi,) * 3)
+        result = simulate(plant, JointPIDParams(hip=gains, knee=gains, ankle=gains),
+                          references, duration=scenario.simulation.duration_s)
+        assert np.degrees(np.max(np.abs(result["q_knee"] - knee["theta"]))) < 1e-9, name
+        np.testing.assert_allclose(result["p_0b"], knee["p_extensor"], rtol=1e-12)
+        np.testing.assert_allclose(result.commands[:, :2], knee.commands[:, :2], atol=1e-12)
+        assert np.ptp(knee.commands[:, 1]) > 0.1  # the second valve does move
 
 
 def test_the_leg_moves_as_mujocos_chain_under_its_muscles_torques():

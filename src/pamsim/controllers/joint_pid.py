@@ -12,7 +12,9 @@ conditional integration): ``s_kj`` is the sign of the moment arm of the pair's
 first muscle at j (filling that muscle turns j towards larger angles when ``s_kj > 0``),
 and ``w_kj`` is 1 for a pair that spans one joint and ``biarticular_weight`` for each joint
 of a pair that spans two (the stated allocation rule for bi-articular muscles: a fixed
-ratio, the same for both joints by default). A locked joint has no PID.
+ratio, the same for both joints by default). A locked joint has no PID. A pair on one 3/3
+valve per muscle gets ``u_k`` on its first muscle's valve and ``-u_k`` on its second's, as
+the knee's PID drives its two 3/3 valves.
 
 References
 ----------
@@ -31,17 +33,20 @@ from pamsim.controllers.pid import N_CONTROLLER_STATES, N_GAINS, SAMPLE_PERIOD, 
 from pamsim.params import Params, SampleRate, quantity, tables_start_from_defaults
 
 KIND = "pid-joints"
-PLANTS, COMMANDS_WRITTEN = ("leg",), 4
+PLANTS, COMMANDS_WRITTEN = ("leg",), 8
 TUNABLE = tuple(f"{joint}.{gain}" for joint in ("hip", "knee", "ankle") for gain in (
     "kp_per_rad", "ki_per_rad_s", "kd_s_per_rad", "velocity_gain_s_per_rad"))
-GAINS_SOURCE = ("not from a source: chosen by hand on the default leg and the shipped gait; "
-                "pamsim tune does not search the leg yet")
+GAINS_SOURCE = ("not from a source: chosen by hand on the default leg and the shipped gait "
+                "(pamsim tune searches them)")
 N_JOINTS, N_PAIRS = 3, 4
 #: Packed gains: the allocation matrix (pairs x joints), then each joint's PID gains and
 #: its velocity feedforward gain.
 ALLOCATION, PID_GAINS = 0, N_PAIRS * N_JOINTS
 VELOCITY = PID_GAINS + N_JOINTS * N_GAINS
-N_PACKED = VELOCITY + N_JOINTS
+#: Then each pair's first command slot (-1 for an empty pair) and 1 for a pair on 3/3 valves.
+COMMAND_SLOTS = VELOCITY + N_JOINTS
+THREE_THREE = COMMAND_SLOTS + N_PAIRS
+N_PACKED = THREE_THREE + N_PAIRS
 
 
 class JointGains(Params):
@@ -119,7 +124,24 @@ def pack(params: JointPIDParams, plant) -> np.ndarray:
             1.0 / (2.0 * math.pi * params.derivative_filter_hz), -1.0, 1.0, 0.0,
             params.sample_period)
         gains[VELOCITY + j] = joint.velocity_gain_s_per_rad
+    gains[COMMAND_SLOTS:THREE_THREE] = -1.0
+    gains[COMMAND_SLOTS:THREE_THREE][:len(command_slots(plant))] = command_slots(plant)
+    gains[THREE_THREE:N_PACKED] = three_three(plant)
     return gains
+
+
+def command_slots(plant_p: np.ndarray) -> list[int]:
+    """Each pair's first command slot in the leg's command vector."""
+    from pamsim.plants import leg
+
+    return leg.command_offsets(plant_p)
+
+
+def three_three(plant_p: np.ndarray) -> np.ndarray:
+    """1 for each pair on one 3/3 valve per muscle, else 0 (N_PAIRS entries)."""
+    from pamsim.plants import leg
+
+    return np.array([plant_p[leg.VALVE_BASES[k] + leg.THREE_THREE] for k in range(N_PAIRS)])
 
 
 def initial_state(params, reference, measurement, plant) -> np.ndarray:
@@ -146,6 +168,11 @@ def update(t, reference, measurement, state, gains, model, command):
         else:
             v2 = v
     for k in range(N_PAIRS):
+        slot = int(gains[COMMAND_SLOTS + k])
+        if slot < 0:
+            continue
         row = ALLOCATION + k * N_JOINTS
         u = gains[row] * v0 + gains[row + 1] * v1 + gains[row + 2] * v2
-        command[k] = min(max(u, -1.0), 1.0)
+        command[slot] = min(max(u, -1.0), 1.0)
+        if gains[THREE_THREE + k] != 0.0:
+            command[slot + 1] = -command[slot]

@@ -43,7 +43,7 @@ from pamsim.plants import leg
 from pamsim.plants import muscle as muscle_block
 
 KIND = "leg-feedforward"
-PLANTS, COMMANDS_WRITTEN = ("leg",), 4
+PLANTS, COMMANDS_WRITTEN = ("leg",), 8
 TUNABLE = ("pressure_gain",) + joint_pid.TUNABLE
 SOURCE = ("not from a source: chosen by hand on the default leg and the shipped gait; "
           "pamsim tune does not search the leg yet")
@@ -171,15 +171,15 @@ def update(t, reference, measurement, state, gains, model, command):
                 + gains[VELOCITY + j] * reference[3 * j + 1])
     scale = model[leg.P_SUPPLY] - model[leg.P_ATM]
     n = int(model[leg.N_PAIRS])
-    for k in range(N_PAIRS):
-        if k >= n:
-            command[k] = 0.0
-            continue
+    for k in range(n):
         measured = 0.5 * (measurement[6 + 2 * k] - measurement[6 + 2 * k + 1])
         u = gains[PRESSURE_GAIN] * (target[k] - measured) / scale
         row = ALLOCATION + k * N_JOINTS
         u += gains[row] * v[0] + gains[row + 1] * v[1] + gains[row + 2] * v[2]
-        command[k] = min(max(u, -1.0), 1.0)
+        slot = int(model[leg.VALVE_BASES[k] + leg.COMMAND_OFFSET])
+        command[slot] = min(max(u, -1.0), 1.0)
+        if model[leg.VALVE_BASES[k] + leg.THREE_THREE] != 0.0:  # its second muscle's valve
+            command[slot + 1] = -command[slot]
 
 
 __all__ = ["KIND", "LegFeedforwardParams", "PARAMS", "pack", "pressure_differences", "update"]

@@ -4,7 +4,7 @@ A :class:`LegParams` is a planar leg hanging from a fixed hip (an exoskeleton te
 hanging robot leg): thigh, shank and foot (:mod:`pamsim.laws.chain`), each joint free or
 locked, with viscous friction and a stiff, damped end stop at each end of its range. Up to
 four pairs of McKibben muscles drive it, each pair fed by one 5/3 valve (a positive command
-fills the pair's first muscle and vents its second) and each muscle spanning one or two
+fills the pair's first muscle and vents its second) or by one 3/3 valve per muscle and each muscle spanning one or two
 joints on pulleys (a constant, signed moment arm per joint).
 
 Angles are relative joint angles, counter-clockwise positive with the leg facing +x (the
@@ -217,7 +217,9 @@ class LegMuscleParams(Params):
 
 
 class LegPairParams(Params):
-    """Two muscles on one 5/3 valve: a positive command fills ``a`` and vents ``b``."""
+    """Two muscles on one 5/3 valve (a positive command fills ``a`` and vents ``b``), or
+    with ``valve.layout = "3/3-pair"`` on one 3/3 valve each (two commands, ``a``'s then
+    ``b``'s, each positive filling its muscle), the valve's other fields for both."""
 
     name: str = quantity("pair", "-", "Name of the pair (results and messages)", "user",
                          max_length=40, pattern=r"^[A-Za-z][A-Za-z0-9_-]*$")
@@ -225,11 +227,6 @@ class LegPairParams(Params):
     b: LegMuscleParams
     valve: ValveParams = ValveParams()
 
-    @model_validator(mode="after")
-    def _five_three(self):
-        if self.valve.layout != "5/3":
-            raise ValueError("valve.layout: a leg's pair is driven by one 5/3 valve")
-        return self
 
 
 def _pair(name, arms_a, arms_b, radius_mm):

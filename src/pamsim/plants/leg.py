@@ -22,10 +22,14 @@ State (flat float64 vector, SI; pair k is the k-th of ``LegParams.pairs``, its m
     qd_hip, qd_knee, qd_ankle         joint rates [rad/s]
     p_0a, p_0b, ..., p_3a, p_3b       absolute muscle pressures [Pa]
     air_0a, ..., air_3b               net air mass into each muscle since t = 0 [kg]
-    valve_0 .. valve_3                lagged spool openings [-] (held at 0 for an ideal valve)
+    valve_0 .. valve_3                lagged spool openings [-] (held at 0 for an ideal valve):
+                                      the pair's 5/3 valve, or its muscle a's 3/3 valve
+    valve_0b .. valve_3b              muscle b's 3/3 spool opening [-] (0 for a 5/3 pair)
 
-Slots of pairs a leg does not have hold still (no flow, no torque). Commands: one per
-pair's valve, in [-1, 1]. Measurements: the joint angles and rates and the pressures.
+Slots of pairs a leg does not have hold still (no flow, no torque). Commands, each in
+[-1, 1], pair by pair: one for a pair on a 5/3 valve (positive fills ``a`` and vents
+``b``), two for a pair on one 3/3 valve per muscle (``valve.layout = "3/3-pair"``: ``a``'s,
+then ``b``'s, each positive filling its muscle and negative venting it), as the knee's. Measurements: the joint angles and rates and the pressures.
 Tracked coordinates: the three joint angles, shown in degrees.
 """
 from __future__ import annotations
@@ -53,12 +57,15 @@ N_MUSCLES = 2 * MAX_PAIRS
 MUSCLE_NAMES = tuple(f"{k}{side}" for k in range(MAX_PAIRS) for side in "ab")
 STATE_NAMES = (tuple(f"q_{j}" for j in JOINTS) + tuple(f"qd_{j}" for j in JOINTS)
                + tuple(f"p_{m}" for m in MUSCLE_NAMES) + tuple(f"air_{m}" for m in MUSCLE_NAMES)
-               + tuple(f"valve_{k}" for k in range(MAX_PAIRS)))
+               + tuple(f"valve_{k}" for k in range(MAX_PAIRS))
+               + tuple(f"valve_{k}b" for k in range(MAX_PAIRS)))
 STATE_UNITS = ("rad",) * 3 + ("rad/s",) * 3 + ("Pa",) * N_MUSCLES + ("kg",) * N_MUSCLES + (
-    "-",) * MAX_PAIRS
+    "-",) * (2 * MAX_PAIRS)
 Q, QD, P0, AIR0, VALVE0 = 0, 3, 6, 6 + N_MUSCLES, 6 + 2 * N_MUSCLES
+VALVE0B = VALVE0 + MAX_PAIRS
 N_STATES = len(STATE_NAMES)
-N_INPUTS = MAX_PAIRS
+#: Command slots: two per pair at most (a pair on 3/3 valves takes two).
+N_INPUTS = 2 * MAX_PAIRS
 N_MEASUREMENTS = 6 + N_MUSCLES
 #: The foot's angle in the chain at ankle angle 0: at right angles to the shank, forward.
 FOOT_OFFSET = 0.5 * math.pi
@@ -76,6 +83,8 @@ JOINT = Layout.of(LegJointParams, derived=(("locked_flag", "-", "1 for a locked 
 VALVE_BLOCK = Layout.of(ValveParams, derived=(
     ("flow_gain", "s/m", "C sqrt(2 / (R T)) of the orifice law"),
     ("active", "-", "1 for a pair the leg has, 0 for an empty slot"),
+    ("three_three", "-", "1 for one 3/3 valve per muscle, 0 for one 5/3 valve"),
+    ("command_offset", "-", "index of the pair's first command"),
     ("tube_volume", "m^3", "air volume of the tube from the valve to each of its muscles")))
 PNEUMATICS = Layout.of(PneumaticParams)
 _blocks = {}
@@ -98,7 +107,8 @@ LAYOUT = Layout.compose(_blocks, derived=(
     ("psi_laminar", "-", "orifice flow function at the laminar ratio"),
     ("pressure_limit", "Pa", "supply pressure: a muscle above it (with the margin) is a "
      "failure"),
-    ("n_pairs", "-", "number of muscle pairs")))
+    ("n_pairs", "-", "number of muscle pairs"),
+    ("n_commands", "-", "number of valve commands (one per 5/3 pair, two per 3/3 pair)")))
 N_PARAMS = len(LAYOUT)
 
 MUSCLE_BASES = tuple(LAYOUT.offset(f"muscle_{m}") for m in MUSCLE_NAMES)
@@ -115,10 +125,12 @@ LOW, HIGH, NEUTRAL, VISCOUS, STOP_K, STOP_D, LOCKED = JOINT.get(
     "low", "high", "neutral", "viscous_Nms", "stop_stiffness_Nm", "stop_damping_Nms",
     "locked_flag")
 (MAX_AREA, DISCHARGE, FLOW_LAW, SONIC_CONDUCTANCE, CRITICAL_RATIO, SUBSONIC_EXPONENT,
- TIME_CONSTANT, DEAD_BAND, FLOW_GAIN, ACTIVE, TUBE_LENGTH, TUBE_BORE, TUBE_VOLUME) = (
+ TIME_CONSTANT, DEAD_BAND, FLOW_GAIN, ACTIVE, TUBE_LENGTH, TUBE_BORE, TUBE_VOLUME,
+ THREE_THREE, COMMAND_OFFSET) = (
     VALVE_BLOCK.get("max_area", "discharge_coefficient", "flow_law", "sonic_conductance",
                     "critical_ratio", "subsonic_exponent", "time_constant", "dead_band",
-                    "flow_gain", "active", "tube_length_m", "tube_bore", "tube_volume"))
+                    "flow_gain", "active", "tube_length_m", "tube_bore", "tube_volume",
+                    "three_three", "command_offset"))
 ISO6358_LAW = VALVE_BLOCK.choice("flow_law", "iso6358")
 P_SUPPLY, P_ATM, TEMPERATURE, GAS_CONSTANT, GAMMA, POLYTROPIC, LAMINAR_RATIO = LAYOUT.get(
     "pneumatics.supply_pressure", "pneumatics.atmospheric_pressure", "pneumatics.temperature_K",
@@ -128,8 +140,9 @@ LENGTHS = LAYOUT["length_thigh"]
 MASSES = LAYOUT["mass_thigh"]
 COMS = LAYOUT["com_thigh"]
 INERTIAS = LAYOUT["inertia_thigh"]
-GRAVITY, R_CRIT, PSI_CHOKED, PSI_LAMINAR, PRESSURE_LIMIT, N_PAIRS = LAYOUT.get(
-    "gravity", "r_crit", "psi_choked", "psi_laminar", "pressure_limit", "n_pairs")
+GRAVITY, R_CRIT, PSI_CHOKED, PSI_LAMINAR, PRESSURE_LIMIT, N_PAIRS, N_COMMANDS = LAYOUT.get(
+    "gravity", "r_crit", "psi_choked", "psi_laminar", "pressure_limit", "n_pairs",
+    "n_commands")
 REST_LENGTH, VOLUME_SCALE, COS2 = MUSCLE.get("rest_length", "volume_scale", "cos2")
 
 
@@ -150,6 +163,9 @@ def pack(leg: LegParams) -> np.ndarray:
                     p[LAYOUT.offset(f"attach_{name}") + ARM_HIP + j] = lever.arm(0.0)
         VALVE_BLOCK.fill(p, pair.valve, VALVE_BASES[k])
         p[VALVE_BASES[k] + ACTIVE] = 1.0
+        p[VALVE_BASES[k] + THREE_THREE] = float(pair.valve.layout == "3/3-pair")
+        p[VALVE_BASES[k] + COMMAND_OFFSET] = p[N_COMMANDS]
+        p[N_COMMANDS] += 2.0 if pair.valve.layout == "3/3-pair" else 1.0
     for k in range(len(leg.pairs), MAX_PAIRS):  # empty slots: a valid muscle that never moves
         for side in "ab":
             base = LAYOUT.offset(f"muscle_{k}{side}")
@@ -181,14 +197,20 @@ def derive(p: np.ndarray) -> None:
 
 
 def n_commands(p) -> int:
-    """One valve command per pair."""
-    return int(p[N_PAIRS])
+    """One valve command per 5/3 pair, two per pair on 3/3 valves."""
+    return int(p[N_COMMANDS])
+
+
+def command_offsets(p) -> list[int]:
+    """Index of each pair's first command (pairs in order)."""
+    return [int(p[VALVE_BASES[k] + COMMAND_OFFSET]) for k in range(int(p[N_PAIRS]))]
 
 
 @njit(cache=True, error_model="numpy", inline="always")
 def inputs_of(applied):
-    """The four valves' commands as the plant's input tuple."""
-    return (applied[0], applied[1], applied[2], applied[3])
+    """The valves' commands as the plant's input tuple."""
+    return (applied[0], applied[1], applied[2], applied[3], applied[4], applied[5],
+            applied[6], applied[7])
 
 
 @njit(cache=True, error_model="numpy")
@@ -322,12 +344,20 @@ def accelerations_into(x, p, tau, qdd):
 
 @njit(cache=True, error_model="numpy")
 def pair_flows(x, u, p, k):
-    """Net mass flows into pair ``k``'s muscles through its 5/3 valve [kg/s]."""
+    """Net mass flows into pair ``k``'s muscles through its 5/3 valve, or its two 3/3
+    valves [kg/s]."""
     vb = VALVE_BASES[k]
-    opening = x[VALVE0 + k] if p[vb + TIME_CONSTANT] > 0.0 else u[k]
+    c = int(p[vb + COMMAND_OFFSET])
+    lagged = p[vb + TIME_CONSTANT] > 0.0
+    opening = x[VALVE0 + k] if lagged else u[c]
     if p[vb + DEAD_BAND] > 0.0:
         opening = dead_band_opening(opening, p[vb + DEAD_BAND])
     s1, e1, s2, e2 = valve_areas(opening, 1.0)
+    if p[vb + THREE_THREE] != 0.0:  # muscle b on a valve of its own: its opening fills it
+        opening_b = x[VALVE0B + k] if lagged else u[c + 1]
+        if p[vb + DEAD_BAND] > 0.0:
+            opening_b = dead_band_opening(opening_b, p[vb + DEAD_BAND])
+        s2, e2, _, _ = valve_areas(opening_b, 1.0)
     pa, pb = x[P0 + 2 * k], x[P0 + 2 * k + 1]
     if p[vb + FLOW_LAW] == ISO6358_LAW:
         c = p[vb + SONIC_CONDUCTANCE]
@@ -374,7 +404,10 @@ def rhs_into(t, x, u, p, dx):
             dx[AIR0 + m] = flows[side]
         tc = p[VALVE_BASES[k] + TIME_CONSTANT]
         if tc > 0.0:
-            dx[VALVE0 + k] = (min(max(u[k], -1.0), 1.0) - x[VALVE0 + k]) / tc
+            c = int(p[VALVE_BASES[k] + COMMAND_OFFSET])
+            dx[VALVE0 + k] = (min(max(u[c], -1.0), 1.0) - x[VALVE0 + k]) / tc
+            if p[VALVE_BASES[k] + THREE_THREE] != 0.0:
+                dx[VALVE0B + k] = (min(max(u[c + 1], -1.0), 1.0) - x[VALVE0B + k]) / tc
 
 
 @njit(cache=True, error_model="numpy")
@@ -416,7 +449,7 @@ FAILURES = {
 def state_scale(p) -> np.ndarray:
     """Typical magnitudes of the states, for the reference path's tolerances."""
     return np.array([1e-2] * 3 + [1e-1] * 3 + [p[P_ATM]] * N_MUSCLES + [1e-6] * N_MUSCLES
-                    + [1e-2] * MAX_PAIRS)
+                    + [1e-2] * (2 * MAX_PAIRS))
 
 
 OUTPUT_NAMES = (tuple(f"eps_{m}" for m in MUSCLE_NAMES) + tuple(f"force_{m}" for m in MUSCLE_NAMES)
@@ -442,7 +475,7 @@ def outputs_into(x, u, p, y):
 
 @njit(cache=True, error_model="numpy")
 def _outputs_along(states, commands, p, out):
-    u = np.zeros(MAX_PAIRS)
+    u = np.zeros(N_INPUTS)
     for i in range(states.shape[0]):
         outputs_into(states[i], u, p, out[i])
 
@@ -571,13 +604,13 @@ def extra_figures(result) -> dict:
 SPEC = PlantSpec(
     kind=KIND, module=__name__,
     states=signals(STATE_NAMES, STATE_UNITS),
-    commands=signals(tuple(f"command_{k}" for k in range(MAX_PAIRS)), ("-",) * MAX_PAIRS),
+    commands=signals(tuple(f"command_{k}" for k in range(N_INPUTS)), ("-",) * N_INPUTS),
     measurements=signals(STATE_NAMES[:N_MEASUREMENTS], STATE_UNITS[:N_MEASUREMENTS]),
     tracked=tuple(Tracked(f"q_{j}", Q + c, "deg", 180.0 / math.pi, (3 * c, 3 * c + 1, 3 * c + 2))
                   for c, j in enumerate(JOINTS)),
     outputs=signals(OUTPUT_NAMES, OUTPUT_UNITS),
     failures=FAILURES, layout=LAYOUT,
     description="a planar leg (hip, knee, ankle) driven by pairs of mono- and bi-articular "
-                "muscles on 5/3 valves")
+                "muscles on 5/3 valves, or 3/3 valves per muscle")
 TRACKED_STATES, TRACKED_SCALES = SPEC.tracked_states, SPEC.tracked_scales
 N_REFERENCE = SPEC.n_reference_columns
