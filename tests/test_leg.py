@@ -525,3 +525,58 @@ def test_a_leg_on_levers_keeps_its_energy_and_tracks_the_gait():
     on_levers = levers.with_values(short).run().metrics().nrmse_pct
     on_pulleys = pulleys.with_values(short).run().metrics().nrmse_pct
     assert abs(on_levers - on_pulleys) < 0.5, (on_levers, on_pulleys)
+
+
+def _muscle_stiffness(plant, x) -> np.ndarray:
+    """Each joint's stiffness from the muscles at constant pressures, -d tau_j / d q_j of
+    the plant's own static torques by central differences (independent of the controller's
+    formula)."""
+    p = leg.pack(plant)
+    rest = x.copy()
+    rest[leg.QD:leg.QD + 3] = 0.0
+    out = []
+    for j in range(3):
+        h = 1e-5
+        up, down = rest.copy(), rest.copy()
+        up[j] += h
+        down[j] -= h
+        out.append(-(leg.static_torques(p, up)[j] - leg.static_torques(p, down)[j]) / (2 * h))
+    return np.array(out)
+
+
+def test_the_stiffness_controller_holds_each_joints_stiffness_by_co_contraction():
+    """examples/leg_stiffness.toml's leg (every pair on 3/3 valves) holding a pose: the
+    muscles' stiffness at each joint, measured on the plant, is the one asked for (to 1 %)
+    while the angles hold; a stiffer ankle than its muscles can give stops at the supply;
+    on the gait it tracks as the model-based controller does."""
+    from pamsim.scenarios.plant import load_plant_scenario
+
+    example = load_plant_scenario(EXAMPLES / "leg_stiffness.toml")
+    hold = {"reference.q_hip": {"kind": "constant", "value": 10.0},
+            "reference.q_knee": {"kind": "constant", "value": -40.0},
+            "reference.q_ankle": {"kind": "constant", "value": 0.0},
+            "simulation.duration_s": 2.0}
+    asked = np.array(example.controller.stiffness)
+    run = example.with_values(hold).run()
+    x = run.states[-1]
+    np.testing.assert_allclose(np.degrees(x[:3]), [10.0, -40.0, 0.0], atol=0.01)
+    np.testing.assert_allclose(_muscle_stiffness(example.plant, x), asked, rtol=0.01)
+    stiffer = example.with_values({**hold, "controller.ankle_stiffness_Nm_per_rad": 60.0})
+    x = stiffer.run().states[-1]
+    ankle = _muscle_stiffness(stiffer.plant, x)[2]
+    assert asked[2] < ankle < 60.0  # out of reach: as stiff as the supply allows
+    supply = stiffer.plant.pneumatics.supply_pressure
+    assert max(x[leg.P0 + 4], x[leg.P0 + 5]) > 0.99 * supply
+    gait = example.with_values({"simulation.duration_s": 3.3}).run().metrics().nrmse_pct
+    plain = load_plant_scenario(EXAMPLES / "leg_gait.toml").with_values(
+        {"simulation.duration_s": 3.3}).run().metrics().nrmse_pct
+    assert gait < plain + 0.5, (gait, plain)
+
+
+def test_the_stiffness_controller_needs_a_3_3_pair():
+    from pamsim.scenarios.plant import load_plant_scenario
+
+    five_three = load_plant_scenario(EXAMPLES / "leg_gait.toml").with_values(
+        {"controller": {"kind": "leg-stiffness"}, "simulation.duration_s": 0.1})
+    with pytest.raises(ValueError, match="3/3-pair"):
+        five_three.run()

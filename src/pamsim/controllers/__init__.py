@@ -26,6 +26,7 @@ from pamsim.controllers import (
                                 feedforward,
                                 joint_pid,
                                 leg_feedforward,
+                                leg_stiffness,
                                 pid,
                                 sliding_mode,
                                 stiffness,
@@ -36,7 +37,8 @@ from pamsim.controllers.pid import PID, pid_update
 
 #: Controller modules by kind.
 CONTROLLERS = {m.KIND: m for m in (pid, velocity_ff, feedforward, sliding_mode, adaptive,
-                                    stiffness, table, joint_pid, leg_feedforward)}
+                                    stiffness, table, joint_pid, leg_feedforward,
+                                    leg_stiffness)}
 #: Controllers a scenario can name (the table is the open loop's).
 SCENARIO_CONTROLLERS = {kind: m for kind, m in CONTROLLERS.items() if kind != table.KIND}
 

@@ -45,8 +45,8 @@ from pamsim.plants import muscle as muscle_block
 KIND = "leg-feedforward"
 PLANTS, COMMANDS_WRITTEN = ("leg",), 8
 TUNABLE = ("pressure_gain",) + joint_pid.TUNABLE
-SOURCE = ("not from a source: chosen by hand on the default leg and the shipped gait; "
-          "pamsim tune does not search the leg yet")
+SOURCE = ("not from a source: chosen by hand on the default leg and the shipped gait "
+          "(pamsim tune searches them)")
 N_JOINTS, N_PAIRS = 3, 4
 ALLOCATION, PID_GAINS, VELOCITY = joint_pid.ALLOCATION, joint_pid.PID_GAINS, joint_pid.VELOCITY
 PRESSURE_GAIN = joint_pid.N_PACKED
