@@ -287,6 +287,13 @@ def check_analysis(out: Path) -> None:
 
 def check_run_metrics(out: Path) -> None:
     metrics = json.loads((out / "metrics.json").read_text())
+    if "coordinates" in metrics:  # a plant scenario: each coordinate, and their aggregate
+        assert 0.0 < metrics["nrmse_pct"] < 100.0 and 0.0 < metrics["rmse"] < 90.0
+        assert metrics["max_abs_error"] >= metrics["rmse"]
+        for name, m in metrics["coordinates"].items():
+            assert 0.0 < m["nrmse_pct"] < 100.0, name
+            assert m["max_abs_error_deg"] >= m["rmse_deg"] > 0.0, name
+        return
     assert 0.0 < metrics["nrmse_pct"] < 100.0 and 0.0 < metrics["rmse_deg"] < 90.0
     assert metrics["mae_deg"] >= metrics["rmse_deg"]
 
