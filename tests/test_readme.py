@@ -306,6 +306,10 @@ def check_leg_gait(out: Path, which: int) -> None:
     stated = re.findall(r"NRMSE ([\d.]+) % at the hip, ([\d.]+) % at the knee, ([\d.]+) % "
                         r"at the ankle, ([\d.]+) % on average", text)
     assert len(stated) == 2, "docs/leg.md states the leg's NRMSE per joint, twice"
+    readme = " ".join((ROOT / "README.md").read_text(encoding="utf-8").split())
+    assert re.findall(r"NRMSE ([\d.]+) % at the hip, ([\d.]+) % at the knee, ([\d.]+) % at "
+                      r"the ankle, ([\d.]+) % on average", readme) == stated[:1], \
+        "the README's caption of the leg states docs/leg.md's figures"
     figures = stated[which]
     for figure, joint in zip(figures, ("q_hip", "q_knee", "q_ankle")):
         assert_stated(figure, metrics["coordinates"][joint]["nrmse_pct"], f"leg, {joint}")
