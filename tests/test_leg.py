@@ -388,8 +388,7 @@ def _assert_energy_conserved(params):
 
 
 @pytest.mark.parametrize("command", [["analyse", "--out", "{tmp}/a"],
-                                     ["floor", "--out", "{tmp}/f"],
-                                     ["size", "--out", "{tmp}/s"]])
+                                     ["floor", "--out", "{tmp}/f"]])
 def test_commands_of_the_knee_say_what_takes_a_plant_scenario(command, tmp_path, capsys):
     from pathlib import Path
 
@@ -399,8 +398,7 @@ def test_commands_of_the_knee_say_what_takes_a_plant_scenario(command, tmp_path,
     argv = [command[0], scenario] + [a.format(tmp=tmp_path) for a in command[1:]]
     assert main(argv) == 2
     err = capsys.readouterr().err
-    assert "plant scenario" in err and "Traceback" not in err
-    assert "pamsim run" in err or "sizes the knee" in err
+    assert "plant scenario" in err and "pamsim run" in err and "Traceback" not in err
 
 
 def test_tune_takes_the_leg_on_its_own_references(tmp_path, capsys):

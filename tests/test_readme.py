@@ -337,6 +337,24 @@ def check_sizing(out: Path) -> None:
     assert check["reach_warnings"] == []
 
 
+def check_leg_sizing(out: Path) -> None:
+    """docs/sizing.md's paragraph on the leg: each pair's volume, sized and given, and the
+    sized leg's NRMSE per joint."""
+    summary = json.loads((out / "size.json").read_text())
+    text = " ".join((ROOT / "docs" / "sizing.md").read_text(encoding="utf-8").split())
+    stated = re.search(r"the smallest muscles are ([\d.]+), ([\d.]+) and ([\d.]+) cm³ at hip, "
+                       r"knee and ankle \(the default leg's: ([\d.]+), ([\d.]+) and ([\d.]+) "
+                       r"cm³\), and the sized leg tracks at NRMSE ([\d.]+) % at the hip, "
+                       r"([\d.]+) % at the knee and ([\d.]+) % at the ankle", text)
+    assert stated, "docs/sizing.md states the sized leg's volumes and NRMSE"
+    pairs, by_joint = summary["pairs"], summary["check"]["nrmse_pct_by_joint"]
+    values = ([pairs[j]["muscle_volume_cm3"] for j in ("hip", "knee", "ankle")]
+              + [pairs[j]["given"]["muscle_volume_cm3"] for j in ("hip", "knee", "ankle")]
+              + [by_joint[f"q_{j}"] for j in ("hip", "knee", "ankle")])
+    for figure, value in zip(stated.groups(), values):
+        assert_stated(figure, value, "leg sizing")
+
+
 #: Figures checked after a command: by its whole line, or by a prefix ending in ``*``.
 FIGURES = {
     "pamsim paper --out results/": check_table2,
@@ -352,6 +370,7 @@ FIGURES = {
     "pamsim run examples/leg_gait.toml --out leg/": lambda out: check_leg_gait(out, 0),
     "pamsim run examples/leg_gait_pid.toml --out leg-pid/": lambda out: check_leg_gait(out, 1),
     "pamsim size examples/size_knee_70deg.toml --out sized/": check_sizing,
+    "pamsim size examples/leg_gait.toml --out sized-leg/": check_leg_sizing,
     "pamsim run *": check_run_metrics,
 }
 

@@ -236,8 +236,9 @@ def test_no_feasible_design_is_a_clear_error():
 
 
 def test_command_line_errors(tmp_path, capsys):
-    assert main(["size", "examples/leg_gait.toml", "--out", str(tmp_path / "a")]) == 2
-    assert "sizes the knee" in capsys.readouterr().err
+    assert main(["size", "examples/leg_gait.toml", "--out", str(tmp_path / "a"),
+                 "--cost", "air"]) == 2
+    assert "smallest muscles" in capsys.readouterr().err
     assert main(["size", EXAMPLE, "--out", str(tmp_path / "b"), "--margin", "1.5"]) == 2
     assert "--margin" in capsys.readouterr().err
     with pytest.raises(SystemExit):
@@ -262,3 +263,46 @@ def test_size_writes_a_scenario_that_tracks_within_3_percent(tmp_path, capsys):
     text = (out / "sized.toml").read_text()
     assert "sized by pamsim size" in text
     assert "# inertia_kgm2" in text  # a derived value stays derived
+
+
+def test_the_legs_one_joint_pairs_are_sized_for_their_joints_demand(tmp_path, capsys):
+    """The default leg on the shipped gait: each one-joint pair's design carries its joint's
+    whole demand within the margin (checked here on the plant's own inverse dynamics and
+    envelope), the knee pair (the paper's muscle, on the grid) is no larger than given, the
+    two-joint pair is kept, and the sized leg tracks each joint within 3 % NRMSE."""
+    from pamsim.plants import leg
+    from pamsim.scenarios.plant import load_plant_scenario
+
+    scenario = load_plant_scenario("examples/leg_gait.toml")
+    result = sizing.size_leg(scenario)
+    assert set(result.pairs) == {"hip", "knee", "ankle"}
+    assert "two joints" in result.kept["rectus-hamstrings"]
+    sized = result.scenario.plant
+    assert sized.pairs[3] == scenario.plant.pairs[3]
+    p = leg.pack(sized)
+    total = sized.pneumatics.supply_pressure - sized.pneumatics.atmospheric_pressure
+    for k, name in enumerate(("hip", "knee", "ankle")):
+        d = result.pairs[name]
+        assert d["torque_use"] <= 1.0 - result.margin
+        a = sized.pairs[k].a
+        assert a.muscle.rest_length_m == d["rest_length_m"]
+        assert abs(a.arms[k]) == pytest.approx(1e-3 * d["pulley_radius_mm"])
+        # the envelope at the demand's angles, from the packed plant's own geometry
+        for i in range(0, result.demand_q.shape[0], 25):
+            q = result.demand_q[i]
+            eps_a, _ = leg.muscle_kinematics(p, 2 * k, q, np.zeros(3))
+            eps_b, _ = leg.muscle_kinematics(p, 2 * k + 1, q, np.zeros(3))
+            pulls = 1.0 if result.demand_torque[i, k] * a.arms[k] > 0 else 0.0  # muscle a?
+            full = abs(a.arms[k]) * (pulls * sizing._force(a.muscle, total, eps_a)
+                                     + (1.0 - pulls) * sizing._force(a.muscle, total, eps_b))
+            # within the margin (the braid friction, which the sizing adds, is small here)
+            assert abs(result.demand_torque[i, k]) <= full * (1.0 - result.margin) * 1.02
+    knee = result.pairs["knee"]
+    assert knee["muscle_volume_cm3"] <= knee["given"]["muscle_volume_cm3"] + 1e-9
+    check = sizing.check_sized_leg(result)
+    assert max(check["nrmse_pct_by_joint"].values()) <= 3.0
+    files = sizing.write_leg_outputs(tmp_path, scenario, result)
+    assert [f.name for f in files] == ["sized.toml", "size.json", "size.png"]
+    again = load_plant_scenario(tmp_path / "sized.toml")
+    assert again.plant == sized
+    assert "sized by pamsim size" in (tmp_path / "sized.toml").read_text()

@@ -205,9 +205,7 @@ def _cmd_size(args) -> int:
     from pamsim.studies.size import check_sized, report_lines, size_knee, write_outputs
 
     if file_kind(args.scenario) == "plant":
-        raise ValueError(f"{args.scenario}: a plant scenario; pamsim size sizes the knee's "
-                         "muscles, pulley and valve (a knee scenario, e.g. "
-                         "examples/size_knee_70deg.toml)")
+        return _size_leg(args)
     scenario = load_scenario(args.scenario)
     preflight(scenario, str(args.scenario))
 
@@ -216,7 +214,10 @@ def _cmd_size(args) -> int:
 
     print(f"sizing {scenario.name}: every muscle of the catalogue, rest length, pulley and "
           "contraction at 0 deg, then the valve", file=sys.stderr)
-    result = size_knee(scenario, margin=args.margin, cost=args.cost, muscles=args.muscle or (),
+    from pamsim.studies.size import DEFAULT_MARGIN
+
+    margin = DEFAULT_MARGIN if args.margin is None else args.margin
+    result = size_knee(scenario, margin=margin, cost=args.cost, muscles=args.muscle or (),
                        pulley_mm=args.pulley_mm, progress=None if args.quiet else progress)
     if not args.no_check:
         print(f"checking the sized knee: the reach test of pamsim check and a run with its "
@@ -225,6 +226,38 @@ def _cmd_size(args) -> int:
         _warn(result.check["reach_warnings"])
     print("\n".join(report_lines(result)))
     files = write_outputs(Path(args.out), scenario, result)
+    print("wrote " + ", ".join(str(f) for f in files))
+    return 0
+
+
+def _size_leg(args) -> int:
+    """``pamsim size`` on a plant scenario: the leg's one-joint pairs."""
+    from pamsim.scenarios.plant import load_plant_scenario
+    from pamsim.studies.size import check_sized_leg, leg_report_lines, size_leg, write_leg_outputs
+
+    scenario = load_plant_scenario(args.scenario)
+    if scenario.spec.kind != "leg":
+        raise ValueError(f"{args.scenario}: plant {scenario.spec.kind!r}; pamsim size sizes the "
+                         "knee and the leg")
+    if args.cost != "volume":
+        raise ValueError("--cost: the leg is sized for the smallest muscles (volume)")
+
+    def progress(done, total, name):
+        print(f"  sized pair {name} ({done}/{total})", file=sys.stderr, flush=True)
+
+    print(f"sizing {scenario.name}: each one-joint pair's muscle, rest length and contraction",
+          file=sys.stderr)
+    from pamsim.studies.size import LEG_MARGIN
+
+    margin = LEG_MARGIN if args.margin is None else args.margin
+    result = size_leg(scenario, margin=margin, muscles=args.muscle or (),
+                      pulley_mm=args.pulley_mm, progress=None if args.quiet else progress)
+    if not args.no_check:
+        print(f"checking the sized leg: a run with its {scenario.controller.kind} controller",
+              file=sys.stderr)
+        check_sized_leg(result)
+    print("\n".join(leg_report_lines(result)))
+    files = write_leg_outputs(Path(args.out), scenario, result)
     print("wrote " + ", ".join(str(f) for f in files))
     return 0
 
@@ -469,13 +502,14 @@ def build_parser() -> argparse.ArgumentParser:
                            "within its field's allowed range; 1.1 to 1000 (default 10)")
     tune.add_argument("--out", help="folder for tune.json, tuned.toml and tune.png")
     tune.set_defaults(func=_cmd_tune)
-    size = sub.add_parser("size", help="choose the knee's muscle, rest length, pulley and valve "
-                          "that reach a scenario's reference")
-    size.add_argument("scenario", help="knee scenario (TOML) whose reference to reach")
+    size = sub.add_parser("size", help="choose the muscles, rest lengths, pulleys (and the "
+                          "knee's valve) that reach a scenario's reference")
+    size.add_argument("scenario", help="knee scenario, or the leg's plant scenario (TOML), "
+                      "whose reference to reach")
     size.add_argument("--out", required=True, help="folder for sized.toml, size.json and size.png")
-    size.add_argument("--margin", type=float, default=0.2,
+    size.add_argument("--margin", type=float, default=None,
                       help="torque margin: the motion may need at most 1 - MARGIN of the "
-                           "full-supply torque (default 0.2)")
+                           "full-supply torque (default 0.2 for the knee, 0.4 for the leg)")
     size.add_argument("--cost", choices=("volume", "air"), default="volume",
                       help="minimise the muscles' volume (default) or the air per period")
     size.add_argument("--pulley-mm", type=_range_mm, default=None, metavar="LOW:HIGH",

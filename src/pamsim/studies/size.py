@@ -31,6 +31,9 @@ law) or sonic conductance (ISO 6358) grown, if needed, so that the demanded flow
 most :data:`VALVE_SHARE` of its full opening at every sample (the rest is the feedback's),
 with the scenario's own flow law at the demanded pressures; a valve that suffices is kept.
 
+A leg's one-joint pairs are sized the same way for their joints' demand, from the chain's
+inverse dynamics (:func:`size_leg`).
+
 The search is a grid (:data:`REST_LENGTHS_M`, pulleys every :data:`PULLEY_STEP_MM`, contractions
 in steps of :data:`CONTRACTION_STEP`), evaluated in arrays; the chosen design is checked
 by the same reach test ``pamsim check`` runs, and run once with the scenario's controller.
@@ -61,6 +64,9 @@ PULLEY_LIMITS_MM = (5.0, 200.0)
 CONTRACTION_STEP = 0.01
 #: Default torque margin: the motion needs at most 1 - margin of the full-supply torque.
 DEFAULT_MARGIN = 0.2
+#: The leg's default margin: its model-based controller tracks a design sized with 20 %
+#: worse than the default leg at the ankle (7 % NRMSE on the shipped gait), with 40 % as well.
+LEG_MARGIN = 0.4
 #: The reference's extremes are widened by this for the reach test [deg].
 ANGLE_MARGIN_DEG = 5.0
 #: Share of the valve's full opening the demanded flow may take (the rest is feedback's).
@@ -400,7 +406,7 @@ def _travel_ok(l0, eps0, rp, reach, eps_max):
 def pulley_radii(scenario, pulley_mm=None) -> np.ndarray:
     """The pulley radii searched [mm]: the scenario's own, or every
     :data:`PULLEY_STEP_MM` of ``pulley_mm = (low, high)``."""
-    if pulley_mm is None:
+    if pulley_mm is None and scenario is not None:
         return np.array([scenario.plant.joint.pulley_radius_mm])
     low, high = (float(v) for v in pulley_mm)
     if not PULLEY_LIMITS_MM[0] <= low <= high <= PULLEY_LIMITS_MM[1]:
@@ -744,4 +750,289 @@ def write_outputs(out: Path, scenario, result: SizeResult) -> list[Path]:
     figure = plot_size(scenario, result)
     return [atomic_write_text(out / "sized.toml", text),
             atomic_write_text(out / "size.json", json_text(summary)),
+            save_figure(figure, out / "size.png")]
+
+
+# --------------------------------------------------------------------------- the leg
+
+
+@dataclass
+class LegSizeResult:
+    """What :func:`size_leg` found: a design per one-joint pair it sized."""
+
+    pairs: dict
+    kept: dict
+    demand_time: np.ndarray
+    demand_q: np.ndarray
+    demand_torque: np.ndarray
+    period_s: float
+    margin: float
+    cost: str
+    catalogue: list
+    chosen: dict = field(default_factory=dict)
+    scenario: object = None
+    check: dict = field(default_factory=dict)
+    notes: list = field(default_factory=list)
+
+    def as_dict(self) -> dict:
+        return {"plant": "leg", "cost": self.cost, "margin": self.margin,
+                "angle_margin_deg": ANGLE_MARGIN_DEG, "period_s": self.period_s,
+                "peak_muscle_torque_Nm": {j: float(np.max(np.abs(self.demand_torque[:, c])))
+                                          for c, j in enumerate(("hip", "knee", "ankle"))},
+                "pairs": self.pairs, "kept": self.kept,
+                "catalogue": [{"name": m.name, "source": m.source} for m in self.catalogue],
+                "notes": self.notes, "check": {k: v for k, v in self.check.items()
+                                               if k != "run"}}
+
+
+def leg_demand(scenario, samples: int = SAMPLES):
+    """The references' angles (smooth: each rate integrated) and the muscles' torques the
+    chain's inverse dynamics needs at every joint over one period (the first shape's
+    stride or period, else the run)."""
+    from pamsim.plants import leg
+
+    shapes = list(scenario.reference.values())
+    period = next((float(getattr(s, name)) for s in shapes for name in ("stride_s", "period_s")
+                   if getattr(s, name, None) is not None), scenario.simulation.duration_s)
+    period = min(period, scenario.simulation.duration_s)
+    time = np.arange(samples) * (period / samples)
+    rows = scenario.references().rows(time)
+    q, qd, qdd = rows[:, 0::3].copy(), rows[:, 1::3].copy(), rows[:, 2::3].copy()
+    step = period / samples
+    for c in range(q.shape[1]):
+        if np.any(qd[:, c] != 0.0):
+            integral = np.concatenate(([0.0], np.cumsum(0.5 * (qd[1:, c] + qd[:-1, c]) * step)))
+            q[:, c] = integral + np.mean(q[:, c] - integral)
+    p = leg.pack(scenario.plant)
+    torque = np.empty_like(q)
+    for i in range(samples):
+        leg.muscle_torques_needed_into(p, q[i], qd[i], qdd[i], torque[i])
+    return time, rows[:, 0::3], q, qd, torque, period
+
+
+def size_leg(scenario, *, margin: float = LEG_MARGIN, cost: str = "volume", muscles=(),
+             pulley_mm=None, progress=None) -> LegSizeResult:
+    """Size each one-joint pair of a leg (on pulleys) for its joint's whole torque demand.
+
+    For each free joint's pair that spans it alone, the catalogue's muscles, rest lengths
+    and contractions at the neutral angle (and pulleys, with ``pulley_mm``) are searched as
+    for the knee: at every sample of the references' period the torque the chain's inverse
+    dynamics needs at that joint (the other joints following their references), plus the
+    braid friction, lies within ``1 - margin`` of the pair's full-supply torque, and the
+    joint's reference range widened by :data:`ANGLE_MARGIN_DEG` keeps both muscles between
+    rest length and slack. A two-joint pair's help is not counted (it is margin); two-joint
+    pairs, levers and valves are kept as given.
+    """
+    from pamsim.params.leg import JOINTS
+
+    if cost not in COSTS:
+        raise ValueError(f"--cost must be one of {', '.join(COSTS)}; got {cost!r}")
+    if not 0.0 <= margin < 0.9:
+        raise ValueError(f"--margin must be in [0, 0.9) (a fraction of the full-supply "
+                         f"torque); got {margin}")
+    plant = scenario.plant
+    g = plant.pneumatics
+    total = g.supply_pressure - g.atmospheric_pressure
+    time, sent, q, qd, torque, period = leg_demand(scenario)
+    entries = catalogue(muscles, friction_from=plant.pairs[0].a.muscle)
+    widen = math.radians(ANGLE_MARGIN_DEG)
+    pairs, kept, chosen, notes = {}, {}, {}, []
+    for k, pair in enumerate(plant.pairs):
+        spans = [j for j, arm in enumerate(pair.a.arms) if arm != 0.0]
+        why = None
+        if len(spans) != 1:
+            why = "spans two joints (kept: its help is margin)"
+        elif any(lever is not None for m in (pair.a, pair.b) for lever in m.levers):
+            why = "on a lever (the sizing takes pulleys)"
+        elif plant.joints[spans[0]].locked:
+            why = "its joint is locked"
+        if why is not None:
+            kept[pair.name] = why
+            continue
+        j = spans[0]
+        joint = plant.joints[j]
+        arm_a, arm_b = pair.a.arms[j], pair.b.arms[j]
+        if arm_a * arm_b >= 0.0 or pair.a.muscle != pair.b.muscle:
+            kept[pair.name] = "not an antagonistic pair of one muscle (kept)"
+            continue
+        sign = 1.0 if arm_a > 0 else -1.0  # the first muscle pulls towards larger angles
+        offsets = sign * (q[:, j] - joint.neutral)
+        needed_torque = sign * torque[:, j]
+        low = min(float(np.min(sign * (sent[:, j] - joint.neutral))), float(np.min(offsets)))
+        high = max(float(np.max(sign * (sent[:, j] - joint.neutral))), float(np.max(offsets)))
+        reach = np.linspace(low - widen, high + widen, 121)
+        radii = (np.array([abs(arm_a) * 1e3]) if pulley_mm is None
+                 else pulley_radii(None, pulley_mm))
+        best = None
+        for entry in entries:
+            m = entry.muscle
+            eps_max = m.slack_contraction
+            contractions = np.round(np.arange(CONTRACTION_STEP, eps_max - 0.5 * CONTRACTION_STEP,
+                                              CONTRACTION_STEP), 4)
+            grid_l0, grid_eps0 = (a.ravel() for a in np.meshgrid(REST_LENGTHS_M, contractions,
+                                                                  indexing="ij"))
+            for rp_mm in radii:
+                rp = 1e-3 * float(rp_mm)
+                keep = _travel_ok(grid_l0, grid_eps0, rp, reach, eps_max)
+                if not np.any(keep):
+                    continue
+                l0s, eps0s = grid_l0[keep][:, None], grid_eps0[keep][:, None]
+                rate = rp * sign * qd[:, j] / l0s
+                need = needed_torque / rp + _friction(m, rate) - _friction(m, -rate)
+                most, least, *_ = _envelope(m, l0s, rp, eps0s, offsets, total)
+                with np.errstate(invalid="ignore", divide="ignore"):
+                    use = np.maximum(
+                        np.where(need > 0, need / np.where(most > 0, most, np.nan), 0.0),
+                        np.where(need < 0, need / np.where(least < 0, least, np.nan), 0.0))
+                worst = np.max(np.where(np.isnan(use), np.inf, use), axis=-1)
+                ok = worst <= 1.0 - margin
+                if not np.any(ok):
+                    continue
+                volume = math.pi * m.radius ** 2 * l0s[:, 0]
+                i = int(np.argmin(np.where(ok, volume, np.inf)))
+                design = (float(volume[i]), entry, float(l0s[i, 0]), rp, float(eps0s[i, 0]),
+                          float(worst[i]))
+                if best is None or design[0] < best[0]:
+                    best = design
+        if progress is not None:
+            progress(len(pairs) + len(kept) + 1, len(plant.pairs), pair.name)
+        if best is None:
+            raise ValueError(
+                f"pair {pair.name!r} ({JOINTS[j]}): no design of the catalogue reaches its "
+                f"joint's demand (up to {np.max(np.abs(torque[:, j])):.3g} N m) with a "
+                f"{100 * margin:g} % torque margin at {g.supply_pressure_bar_abs:g} bar "
+                "absolute; raise the supply, lower --margin, give a pulley range "
+                "(--pulley-mm) or a stronger muscle (--muscle)")
+        volume, entry, l0, rp, eps0, worst = best
+        chosen[k] = (entry, l0, rp, eps0, sign)
+        given = pair.a.muscle
+        pairs[pair.name] = {
+            "joint": JOINTS[j], "muscle": entry.name, "muscle_source": entry.source,
+            "rest_length_m": l0, "pulley_radius_mm": 1e3 * rp, "initial_contraction": eps0,
+            "muscle_volume_cm3": 1e6 * volume, "torque_use": worst,
+            "given": {"rest_length_m": given.rest_length_m, "radius_mm": given.radius_mm,
+                      "pulley_radius_mm": abs(arm_a) * 1e3,
+                      "initial_contraction": pair.a.initial_contraction,
+                      "muscle_volume_cm3": 1e6 * math.pi * given.radius ** 2
+                      * given.rest_length}}
+        if l0 in (REST_LENGTHS_M[0], REST_LENGTHS_M[-1]):
+            notes.append(f"pair {pair.name!r}: the rest length ({l0:g} m) is at an end of the "
+                         "range searched")
+    result = LegSizeResult(pairs=pairs, kept=kept, demand_time=time, demand_q=q,
+                           demand_torque=torque, period_s=period, margin=margin, cost=cost,
+                           catalogue=entries, chosen=chosen, notes=notes)
+    result.scenario = sized_leg_scenario(scenario, result)
+    return result
+
+
+def sized_leg_scenario(scenario, result: LegSizeResult):
+    """``scenario`` with each sized pair's muscles, rest length, contraction and pulley."""
+    plant = scenario.plant
+    pairs = list(plant.pairs)
+    for k, (entry, l0, rp, eps0, sign) in result.chosen.items():
+        pair = pairs[k]
+        j = next(i for i, arm in enumerate(pair.a.arms) if arm != 0.0)
+        muscle = entry.muscle.model_copy(update={"rest_length_m": l0})
+        name = f"arm_{('hip', 'knee', 'ankle')[j]}_mm"
+        sides = {side: getattr(pair, side).model_copy(update={
+            "muscle": muscle, "initial_contraction": eps0,
+            name: (1.0 if side == "a" else -1.0) * sign * 1e3 * rp}) for side in ("a", "b")}
+        pairs[k] = pair.model_copy(update=sides)
+    data = plant.model_dump()
+    data["pairs"] = [p.model_dump() for p in pairs]
+    new_plant = type(plant).model_validate(data)
+    return scenario.model_copy(update={"plant": new_plant})
+
+
+def check_sized_leg(result: LegSizeResult) -> dict:
+    """The sized leg's run with its controller: NRMSE per joint."""
+    run = result.scenario.run()
+    metrics = run.metrics()
+    result.check = {"controller": result.scenario.controller.kind,
+                    "nrmse_pct": metrics.nrmse_pct,
+                    "nrmse_pct_by_joint": {name: m.nrmse_pct
+                                           for name, m in metrics.coordinates.items()},
+                    "run": run}
+    return result.check
+
+
+def plot_leg_size(scenario, result: LegSizeResult):
+    """Per sized pair: its joint's torque demand against the angle, inside the given and
+    the sized pair's full-supply envelopes."""
+    from pamsim.params.leg import JOINTS
+    from pamsim.plots import _figure
+
+    g = scenario.plant.pneumatics
+    total = g.supply_pressure - g.atmospheric_pressure
+    names = list(result.chosen)
+    fig, axes = _figure(max(1, len(names)), size=(7.5, 3.2 * max(1, len(names)) + 0.4),
+                        sharex=False)
+    for ax, k in zip(axes[:, 0], names):
+        entry, l0, rp, eps0, sign = result.chosen[k]
+        pair = scenario.plant.pairs[k]
+        j = next(i for i, arm in enumerate(pair.a.arms) if arm != 0.0)
+        neutral = scenario.plant.joints[j].neutral
+        q = result.demand_q[:, j]
+        wide = np.linspace(np.min(q) - 0.5, np.max(q) + 0.5, 241)
+        for label, muscle, length, radius, contraction, color, style in (
+                ("given", pair.a.muscle, pair.a.muscle.rest_length, abs(pair.a.arms[j]),
+                 pair.a.initial_contraction, "0.55", "--"),
+                ("sized", entry.muscle, l0, rp, eps0, "C0", "-")):
+            most, least, e1, e2 = _envelope(muscle, length, radius, contraction,
+                                            sign * (wide - neutral), total)
+            inside = (e1 >= 0.0) & (e2 >= 0.0)
+            ax.plot(np.degrees(wide), np.where(inside, sign * most * radius, np.nan), color=color,
+                    ls=style, lw=1.3, label=f"{label}: l0 {1e3 * length:.0f} mm, Rp "
+                    f"{1e3 * radius:.0f} mm, r0 {muscle.radius_mm:g} mm, eps0 {contraction:.2f}")
+            ax.plot(np.degrees(wide), np.where(inside, sign * least * radius, np.nan),
+                    color=color, ls=style, lw=1.3)
+        ax.plot(np.degrees(q), result.demand_torque[:, j], color="C3", lw=1.5,
+                label="needed over one period (the chain's inverse dynamics)")
+        ax.axhline(0.0, color="0.8", lw=0.8)
+        ax.set_title(f"pair {pair.name!r} at the {JOINTS[j]}", fontsize=9, loc="left")
+        ax.set_xlabel(f"{JOINTS[j]} angle [deg]")
+        ax.set_ylabel("muscle torque [N m]")
+        ax.grid(alpha=0.3)
+        ax.legend(loc="best", fontsize=7)
+    fig.suptitle(f"full-supply torque ({g.supply_pressure_bar_abs:g} bar absolute in one muscle,"
+                 " atmosphere in the other) against each joint's demand", fontsize=9)
+    return fig
+
+
+def leg_report_lines(result: LegSizeResult) -> list[str]:
+    """The choice for the terminal."""
+    lines = [f"references over one period ({result.period_s:g} s); torque margin "
+             f"{100 * result.margin:g} %, angles widened by {ANGLE_MARGIN_DEG:g} deg; cost: "
+             f"{result.cost}"]
+    for name, d in result.pairs.items():
+        given = d["given"]
+        lines.append(f"  {name:<18} {d['joint']}: {d['muscle']}, l0 {d['rest_length_m']:.2f} m, "
+                     f"Rp {d['pulley_radius_mm']:.0f} mm, eps0 {d['initial_contraction']:.2f} "
+                     f"({d['muscle_volume_cm3']:.0f} cm^3 per muscle; given "
+                     f"{given['muscle_volume_cm3']:.0f} cm^3), needs "
+                     f"{100 * d['torque_use']:.0f} % of its full-supply torque")
+    for name, why in result.kept.items():
+        lines.append(f"  {name:<18} kept: {why}")
+    lines += [f"note: {n}" for n in result.notes]
+    if result.check:
+        by = ", ".join(f"{k} {v:.2f} %" for k, v in result.check["nrmse_pct_by_joint"].items())
+        lines.append(f"check: {result.check['controller']}: NRMSE {by}, mean "
+                     f"{result.check['nrmse_pct']:.2f} %")
+    return lines
+
+
+def write_leg_outputs(out: Path, scenario, result: LegSizeResult) -> list[Path]:
+    """``sized.toml``, ``size.json`` and ``size.png`` of a leg, each complete or not at all."""
+    from pamsim.io import atomic_write_text, json_text
+    from pamsim.plots import save_figure
+    from pamsim.scenarios.plant import dump_plant_scenario
+
+    header = "".join(
+        f"# pair {name!r}: sized by pamsim size ({d['muscle']}: {d['muscle_source']}; torque "
+        f"margin {100 * result.margin:g} %, cost {result.cost})\n"
+        for name, d in result.pairs.items())
+    text = header + dump_plant_scenario(result.scenario)
+    figure = plot_leg_size(scenario, result)
+    return [atomic_write_text(out / "sized.toml", text),
+            atomic_write_text(out / "size.json", json_text(result.as_dict())),
             save_figure(figure, out / "size.png")]
