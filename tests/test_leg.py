@@ -332,6 +332,15 @@ def test_energy_is_conserved_with_closed_valves_and_no_friction():
 def _assert_energy_conserved(params):
     """Closed valves, no friction, isothermal air, Chou-Hannaford (the body of the test
     above, for any leg whose joints are free over +-180 deg or whose levers allow less)."""
+    start, values, kinetic, hip = _swing(params)
+    drift = max(abs(v - start) for v in values)
+    assert kinetic > 0.1 and np.ptp(hip) > np.radians(2.0)  # the leg swings, and trades it
+    assert drift < 1e-9 * kinetic, (drift, kinetic)
+
+
+def _swing(params):
+    """A 1 s swing from a push, valves closed, friction off, Chou-Hannaford, RK4 at 0.1 ms:
+    ``(start energy, energy at each step, the push's kinetic energy, the hip's angles)``."""
     from pamsim.laws.chain import energy
     from pamsim.params import MuscleParams
     from pamsim.plants.muscle import muscle_volume
@@ -362,11 +371,16 @@ def _assert_energy_conserved(params):
 
     air = x[leg.P0:leg.P0 + 8] * volumes(x) / rt  # the air in each muscle, kept
 
+    element_k = np.array([[p[leg.HYSTERESIS_BASES[m] + leg.ELEMENT_STIFFNESS + i]
+                           for i in range(leg.N_HYSTERESIS)] for m in range(8)]).ravel()
+
     def total(state):
         q = state[leg.Q:leg.Q + 3] + np.array([0.0, 0.0, leg.FOOT_OFFSET])
         v = volumes(state)
+        elements = state[leg.HYST0:leg.HYST0 + 8 * leg.N_HYSTERESIS]  # their elastic energy
         return (energy(q, state[leg.QD:leg.QD + 3], lengths, masses, coms, inertias,
-                       params.gravity_m_s2) + np.sum(atm * v - air * rt * np.log(v)))
+                       params.gravity_m_s2) + np.sum(atm * v - air * rt * np.log(v))
+                + np.sum(elements ** 2 / (2.0 * element_k)))
 
     u, dt = (0.0,) * 4, 1e-4
     k = [np.empty(leg.N_STATES) for _ in range(4)]
@@ -377,14 +391,13 @@ def _assert_energy_conserved(params):
         leg.rhs_into(0.0, x + 0.5 * dt * k[1], u, p, k[2])
         leg.rhs_into(0.0, x + dt * k[2], u, p, k[3])
         x = x + dt / 6.0 * (k[0] + 2.0 * k[1] + 2.0 * k[2] + k[3])
+        leg.constrain(x, p)
         values.append(total(x))
         hip.append(x[leg.Q])
-    drift = max(abs(v - start) for v in values)
     assert np.max(np.abs(x[leg.AIR0:leg.AIR0 + 8])) == 0.0  # no air moved
     kinetic = energy(np.radians([4.0, -30.0, -2.0]) + [0.0, 0.0, leg.FOOT_OFFSET],
                      np.array([0.8, -1.0, 1.2]), lengths, masses, coms, inertias, 0.0)
-    assert kinetic > 0.1 and np.ptp(hip) > np.radians(2.0)  # the leg swings, and trades it
-    assert drift < 1e-9 * kinetic, (drift, kinetic)
+    return start, np.array(values), kinetic, hip
 
 
 @pytest.mark.parametrize("command", [["analyse", "--out", "{tmp}/a"],
@@ -578,3 +591,56 @@ def test_the_stiffness_controller_needs_a_3_3_pair():
         {"controller": {"kind": "leg-stiffness"}, "simulation.duration_s": 0.1})
     with pytest.raises(ValueError, match="3/3-pair"):
         five_three.run()
+
+
+def test_hysteresis_only_dissipates_and_creep_follows_its_law():
+    """Maxwell-slip hysteresis on every muscle of the swinging leg (valves closed, no
+    friction): the energy, the elements' elastic energy ``H^2 / 2k`` included, never rises
+    (beyond 1e-9 of the push's) and a share of the push is lost in slip. Creep with every joint locked (so each muscle's pressure and contraction hold):
+    its state is ``J p (1 - exp(-t / tau))`` (Kelvin-Voigt at constant gauge pressure), and
+    the tension is the static law at ``eps - creep``."""
+    from pamsim.params.leg import DEFAULT_PAIRS
+    from pamsim.params.rig import CreepParams, HysteresisParams
+    from pamsim.plants.muscle import static_force
+
+    hysteresis = HysteresisParams(slip_force_N=20.0, stiffness_N_mm=50.0)
+
+    def with_(side, **fields):
+        return side.model_copy(update=fields)
+
+    joints = {j: LegJointParams(**FREE, neutral_deg=getattr(LegParams(), j).neutral_deg)
+              for j in ("hip", "knee", "ankle")}
+    pairs = tuple(pair.model_copy(update={"a": with_(pair.a, hysteresis=hysteresis),
+                                          "b": with_(pair.b, hysteresis=hysteresis)})
+                  for pair in DEFAULT_PAIRS)
+    start, values, kinetic, _ = _swing(LegParams(pairs=pairs, **joints))
+    assert np.max(np.diff(np.concatenate(([start], values)))) < 1e-9 * kinetic
+    assert start - values[-1] > 0.05 * kinetic
+    creep = CreepParams(compliance_per_bar=0.004, retardation_time_s=0.3)
+    locked = {j: LegJointParams(**{**FREE, "locked": True},
+                                neutral_deg=getattr(LegParams(), j).neutral_deg)
+              for j in ("hip", "knee", "ankle")}
+    pairs = tuple(pair.model_copy(update={"a": with_(pair.a, creep=creep),
+                                          "b": with_(pair.b, creep=creep)})
+                  for pair in DEFAULT_PAIRS)
+    params = LegParams(pairs=pairs, **locked)
+    p = leg.pack(params)
+    x = leg.start_state(params, p, np.radians([4.0, -30.0, -2.0]))
+    gauges = x[leg.P0:leg.P0 + 8] - params.pneumatics.atmospheric_pressure
+    u, dt, k = (0.0,) * 8, 1e-3, [np.empty(leg.N_STATES) for _ in range(4)]
+    for _ in range(600):
+        leg.rhs_into(0.0, x, u, p, k[0])
+        leg.rhs_into(0.0, x + 0.5 * dt * k[0], u, p, k[1])
+        leg.rhs_into(0.0, x + 0.5 * dt * k[1], u, p, k[2])
+        leg.rhs_into(0.0, x + dt * k[2], u, p, k[3])
+        x = x + dt / 6.0 * (k[0] + 2.0 * k[1] + 2.0 * k[2] + k[3])
+    expected = creep.compliance * gauges * (1.0 - math.exp(-0.6 / 0.3))
+    np.testing.assert_allclose(x[leg.CREEP0:leg.CREEP0 + 8], expected, rtol=1e-9)
+    np.testing.assert_allclose(x[leg.P0:leg.P0 + 8] - params.pneumatics.atmospheric_pressure,
+                               gauges, rtol=1e-12)
+    q = x[leg.Q:leg.Q + 3]
+    for m in range(8):
+        eps, _ = leg.muscle_kinematics(p, m, q, np.zeros(3))
+        by_hand = static_force(p, leg.MUSCLE_BASES[m], gauges[m], eps - x[leg.CREEP0 + m])
+        assert leg.muscle_tension(x, p, m, eps, 0.0) == pytest.approx(max(by_hand, 0.0),
+                                                                       rel=1e-12)

@@ -25,6 +25,7 @@ from pydantic import field_validator, model_validator
 
 from pamsim.params.base import Params, quantity
 from pamsim.params.knee import MuscleParams, PneumaticParams, ValveParams
+from pamsim.params.rig import CreepParams, HysteresisParams
 
 JOINTS = ("hip", "knee", "ankle")
 SEGMENTS = ("thigh", "shank", "foot")
@@ -166,6 +167,12 @@ class LegMuscleParams(Params):
     lever_ankle: LeverParams | None = quantity(
         None, "-", "Attachment points across the ankle instead of a pulley; empty for the "
         "pulley (arm_ankle_mm)", "chosen in the scenario")
+    hysteresis: HysteresisParams | None = quantity(
+        None, "-", "Hysteresis of the muscle's force (Maxwell-slip or Bouc-Wen, as the rig's); "
+        "empty for none", "fit it on the rig (pamsim fit-dynamic)")
+    creep: CreepParams | None = quantity(
+        None, "-", "Creep of the muscle's contraction (Kelvin-Voigt, as the rig's); empty for "
+        "none", "fit it on the rig (pamsim fit-dynamic)")
     initial_contraction: float = quantity(
         0.15, "-", "Contraction at the joints' neutral angles",
         "as the paper's knee: about half the slack contraction, so the muscle pulls over the "

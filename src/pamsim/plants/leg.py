@@ -25,6 +25,11 @@ State (flat float64 vector, SI; pair k is the k-th of ``LegParams.pairs``, its m
     valve_0 .. valve_3                lagged spool openings [-] (held at 0 for an ideal valve):
                                       the pair's 5/3 valve, or its muscle a's 3/3 valve
     valve_0b .. valve_3b              muscle b's 3/3 spool opening [-] (0 for a 5/3 pair)
+    hyst_0a_1 .. hyst_3b_4            each muscle's hysteresis elements [N] (Maxwell-slip;
+                                      Bouc-Wen uses the first), opposing its motion, as the
+                                      rig's (:mod:`pamsim.plants.rig`); 0 without hysteresis
+    creep_0a .. creep_3b              each muscle's creep contraction [-] (Kelvin-Voigt): it
+                                      pulls as at ``eps - creep``; 0 without creep
 
 Slots of pairs a leg does not have hold still (no flow, no torque). Commands, each in
 [-1, 1], pair by pair: one for a pair on a 5/3 valve (positive fills ``a`` and vents
@@ -39,14 +44,19 @@ import math
 import numpy as np
 from numba import njit
 
+from pamsim.laws.bouc_wen import bouc_wen_rate
 from pamsim.laws.chain import bias_into, inverse_dynamics_into, mass_matrix_into
 from pamsim.laws.chamber import pressure_rate
+from pamsim.laws.creep import creep_rate
 from pamsim.laws.flow import flow_constants, orifice_mass_flow_from_constants
 from pamsim.laws.geometry import volume_from_coefficients, volume_rate_from_coefficients
 from pamsim.laws.iso6358 import iso6358_mass_flow
+from pamsim.laws.maxwell_slip import clamp_element, element_parameters, element_rate
+from pamsim.laws.muscle import dynamic_force_from_static
 from pamsim.laws.valve import dead_band_opening, valve_areas
 from pamsim.params.knee import PneumaticParams, ValveParams
 from pamsim.params.leg import JOINTS, MAX_PAIRS, LegJointParams, LegMuscleParams, LegParams
+from pamsim.params.rig import CreepParams, HysteresisParams
 from pamsim.plants import muscle as muscle_block
 from pamsim.plants.layout import Layout
 from pamsim.plants.spec import PlantSpec, Tracked, signals
@@ -54,15 +64,21 @@ from pamsim.plants.spec import PlantSpec, Tracked, signals
 KIND = "leg"
 N_JOINTS = 3
 N_MUSCLES = 2 * MAX_PAIRS
+#: Maxwell-slip elements per muscle (the rig's).
+N_HYSTERESIS = 4
 MUSCLE_NAMES = tuple(f"{k}{side}" for k in range(MAX_PAIRS) for side in "ab")
 STATE_NAMES = (tuple(f"q_{j}" for j in JOINTS) + tuple(f"qd_{j}" for j in JOINTS)
                + tuple(f"p_{m}" for m in MUSCLE_NAMES) + tuple(f"air_{m}" for m in MUSCLE_NAMES)
                + tuple(f"valve_{k}" for k in range(MAX_PAIRS))
-               + tuple(f"valve_{k}b" for k in range(MAX_PAIRS)))
+               + tuple(f"valve_{k}b" for k in range(MAX_PAIRS))
+               + tuple(f"hyst_{m}_{i + 1}" for m in MUSCLE_NAMES for i in range(N_HYSTERESIS))
+               + tuple(f"creep_{m}" for m in MUSCLE_NAMES))
 STATE_UNITS = ("rad",) * 3 + ("rad/s",) * 3 + ("Pa",) * N_MUSCLES + ("kg",) * N_MUSCLES + (
-    "-",) * (2 * MAX_PAIRS)
+    "-",) * (2 * MAX_PAIRS) + ("N",) * (N_MUSCLES * N_HYSTERESIS) + ("-",) * N_MUSCLES
 Q, QD, P0, AIR0, VALVE0 = 0, 3, 6, 6 + N_MUSCLES, 6 + 2 * N_MUSCLES
 VALVE0B = VALVE0 + MAX_PAIRS
+HYST0 = VALVE0B + MAX_PAIRS
+CREEP0 = HYST0 + N_MUSCLES * N_HYSTERESIS
 N_STATES = len(STATE_NAMES)
 #: Command slots: two per pair at most (a pair on 3/3 valves takes two).
 N_INPUTS = 2 * MAX_PAIRS
@@ -87,10 +103,18 @@ VALVE_BLOCK = Layout.of(ValveParams, derived=(
     ("command_offset", "-", "index of the pair's first command"),
     ("tube_volume", "m^3", "air volume of the tube from the valve to each of its muscles")))
 PNEUMATICS = Layout.of(PneumaticParams)
+HYSTERESIS_BLOCK = Layout.of(HysteresisParams, derived=tuple(
+    (f"{what}_{i + 1}", unit, f"{doc} of Maxwell-slip element {i + 1}")
+    for what, unit, doc in (("element_stiffness", "N/m", "stiffness"),
+                            ("element_slip_force", "N", "slip force"))
+    for i in range(N_HYSTERESIS)))
+CREEP_BLOCK = Layout.of(CreepParams)
 _blocks = {}
 for _m in MUSCLE_NAMES:
     _blocks[f"muscle_{_m}"] = MUSCLE
     _blocks[f"attach_{_m}"] = ATTACH
+    _blocks[f"hysteresis_{_m}"] = HYSTERESIS_BLOCK
+    _blocks[f"creep_{_m}"] = CREEP_BLOCK
 for _k in range(MAX_PAIRS):
     _blocks[f"valve_{_k}"] = VALVE_BLOCK
 for _j in JOINTS:
@@ -115,6 +139,16 @@ MUSCLE_BASES = tuple(LAYOUT.offset(f"muscle_{m}") for m in MUSCLE_NAMES)
 ATTACH_BASES = tuple(LAYOUT.offset(f"attach_{m}") for m in MUSCLE_NAMES)
 VALVE_BASES = tuple(LAYOUT.offset(f"valve_{k}") for k in range(MAX_PAIRS))
 JOINT_BASES = tuple(LAYOUT.offset(j) for j in JOINTS)
+HYSTERESIS_BASES = tuple(LAYOUT.offset(f"hysteresis_{m}") for m in MUSCLE_NAMES)
+CREEP_BASES = tuple(LAYOUT.offset(f"creep_{m}") for m in MUSCLE_NAMES)
+HYSTERESIS_LAW, SLIP_FORCE, HYSTERESIS_STIFFNESS, BOUC_WEN_EXPONENT = HYSTERESIS_BLOCK.get(
+    "law", "slip_force_N", "stiffness", "bouc_wen_exponent")
+ELEMENT_STIFFNESS, ELEMENT_SLIP = (HYSTERESIS_BLOCK["element_stiffness_1"],
+                                   HYSTERESIS_BLOCK["element_slip_force_1"])
+BOUC_WEN = HYSTERESIS_BLOCK.choice("law", "bouc-wen")
+COMPLIANCE, RETARDATION = CREEP_BLOCK.get("compliance", "retardation_time_s")
+#: A muscle without hysteresis or creep: no slip force, no compliance (its states stay 0).
+NO_HYSTERESIS, NO_CREEP = HysteresisParams(slip_force_N=0.0), CreepParams(compliance_per_bar=0.0)
 ARM_HIP, ARM_KNEE, ARM_ANKLE, EPS0 = ATTACH.get("arm_hip", "arm_knee", "arm_ankle",
                                                  "initial_contraction")
 #: Offset of each joint's lever block in a muscle's attachment block: flag, a, b, angle at
@@ -154,6 +188,9 @@ def pack(leg: LegParams) -> np.ndarray:
             name = f"{k}{side}"
             MUSCLE.fill(p, muscle.muscle, LAYOUT.offset(f"muscle_{name}"))
             ATTACH.fill(p, muscle, LAYOUT.offset(f"attach_{name}"))
+            HYSTERESIS_BLOCK.fill(p, muscle.hysteresis or NO_HYSTERESIS,
+                                  LAYOUT.offset(f"hysteresis_{name}"))
+            CREEP_BLOCK.fill(p, muscle.creep or NO_CREEP, LAYOUT.offset(f"creep_{name}"))
             for j, lever in enumerate(muscle.levers):
                 if lever is not None:
                     base = LAYOUT.offset(f"attach_{name}") + LEVER[j]
@@ -171,6 +208,8 @@ def pack(leg: LegParams) -> np.ndarray:
             base = LAYOUT.offset(f"muscle_{k}{side}")
             MUSCLE.fill(p, leg.pairs[0].a.muscle, base)
             p[LAYOUT.offset(f"attach_{k}{side}") + EPS0] = leg.pairs[0].a.initial_contraction
+            HYSTERESIS_BLOCK.fill(p, NO_HYSTERESIS, LAYOUT.offset(f"hysteresis_{k}{side}"))
+            CREEP_BLOCK.fill(p, NO_CREEP, LAYOUT.offset(f"creep_{k}{side}"))
     for j, joint in zip(JOINTS, leg.joints):
         JOINT.fill(p, joint, LAYOUT.offset(j))
         p[LAYOUT.offset(j) + LOCKED] = float(joint.locked)
@@ -188,6 +227,11 @@ def derive(p: np.ndarray) -> None:
     """Fill the derived slots from the independent ones (in place)."""
     for base in MUSCLE_BASES:
         muscle_block.derive_muscle(p, base)
+    for base in HYSTERESIS_BASES:
+        stiffnesses, slips = element_parameters(p[base + SLIP_FORCE],
+                                                p[base + HYSTERESIS_STIFFNESS], N_HYSTERESIS)
+        p[base + ELEMENT_STIFFNESS:base + ELEMENT_STIFFNESS + N_HYSTERESIS] = stiffnesses
+        p[base + ELEMENT_SLIP:base + ELEMENT_SLIP + N_HYSTERESIS] = slips
     for base in VALVE_BASES:
         p[base + FLOW_GAIN] = p[base + DISCHARGE] * math.sqrt(
             2.0 / (p[GAS_CONSTANT] * p[TEMPERATURE]))
@@ -259,6 +303,18 @@ def muscle_kinematics(p, m, q, qd):
 
 
 @njit(cache=True, error_model="numpy")
+def muscle_tension(x, p, m, eps, rate):
+    """Tension of muscle slot ``m`` [N]: its static law at ``eps`` less its creep, minus its
+    braid friction and hysteresis (paper Eqs. 2-3; the rig's laws), clamped at zero."""
+    base = MUSCLE_BASES[m]
+    static = muscle_block.static_force(p, base, x[P0 + m] - p[P_ATM], eps - x[CREEP0 + m])
+    hysteresis = 0.0
+    for i in range(N_HYSTERESIS):
+        hysteresis += x[HYST0 + N_HYSTERESIS * m + i]
+    return dynamic_force_from_static(static, muscle_block.friction(p, base, rate) + hysteresis)
+
+
+@njit(cache=True, error_model="numpy")
 def joint_torques_into(x, p, tau):
     """The joints' torques from muscles, friction and end stops [N m] into ``tau``."""
     q, qd = x[Q:Q + N_JOINTS], x[QD:QD + N_JOINTS]
@@ -266,7 +322,7 @@ def joint_torques_into(x, p, tau):
     n_active = 2 * int(p[N_PAIRS])
     for m in range(n_active):
         eps, rate = muscle_kinematics(p, m, q, qd)
-        force = muscle_block.muscle_force(p, MUSCLE_BASES[m], x[P0 + m] - p[P_ATM], eps, rate)
+        force = muscle_tension(x, p, m, eps, rate)
         a = ATTACH_BASES[m]
         for j in range(N_JOINTS):
             if p[a + ARM_HIP + j] != 0.0:
@@ -402,6 +458,19 @@ def rhs_into(t, x, u, p, dx):
                                        volume_rate_from_coefficients(eps, rate, *geo),
                                        flows[side], *gas)
             dx[AIR0 + m] = flows[side]
+            hb = HYSTERESIS_BASES[m]
+            stroke_rate = p[base + REST_LENGTH] * rate
+            h = HYST0 + N_HYSTERESIS * m
+            if p[hb + HYSTERESIS_LAW] == BOUC_WEN:
+                dx[h] = bouc_wen_rate(x[h], p[hb + HYSTERESIS_STIFFNESS], p[hb + SLIP_FORCE],
+                                      p[hb + BOUC_WEN_EXPONENT], stroke_rate)
+            else:
+                for i in range(N_HYSTERESIS):
+                    dx[h + i] = element_rate(x[h + i], p[hb + ELEMENT_STIFFNESS + i],
+                                             p[hb + ELEMENT_SLIP + i], stroke_rate)
+            cb = CREEP_BASES[m]
+            dx[CREEP0 + m] = creep_rate(x[CREEP0 + m], x[P0 + m] - p[P_ATM],
+                                        p[cb + COMPLIANCE], p[cb + RETARDATION])
         tc = p[VALVE_BASES[k] + TIME_CONSTANT]
         if tc > 0.0:
             c = int(p[VALVE_BASES[k] + COMMAND_OFFSET])
@@ -419,7 +488,16 @@ def measure_into(x, p, y):
 
 @njit(cache=True, error_model="numpy")
 def constrain(x, p):
-    """Nothing: locked joints are held by their zero acceleration."""
+    """Hysteresis elements kept within their slip forces after a step that overshot one
+    (locked joints are held by their zero acceleration)."""
+    for m in range(2 * int(p[N_PAIRS])):
+        hb = HYSTERESIS_BASES[m]
+        h = HYST0 + N_HYSTERESIS * m
+        if p[hb + HYSTERESIS_LAW] == BOUC_WEN:
+            x[h] = clamp_element(x[h], p[hb + SLIP_FORCE])
+        else:
+            for i in range(N_HYSTERESIS):
+                x[h + i] = clamp_element(x[h + i], p[hb + ELEMENT_SLIP + i])
 
 
 @njit(cache=True, error_model="numpy")
@@ -449,7 +527,9 @@ FAILURES = {
 def state_scale(p) -> np.ndarray:
     """Typical magnitudes of the states, for the reference path's tolerances."""
     return np.array([1e-2] * 3 + [1e-1] * 3 + [p[P_ATM]] * N_MUSCLES + [1e-6] * N_MUSCLES
-                    + [1e-2] * (2 * MAX_PAIRS))
+                    + [1e-2] * (2 * MAX_PAIRS)
+                    + [max(float(np.max(p[np.array(HYSTERESIS_BASES) + SLIP_FORCE])), 1.0)]
+                    * (N_MUSCLES * N_HYSTERESIS) + [1e-3] * N_MUSCLES)
 
 
 OUTPUT_NAMES = (tuple(f"eps_{m}" for m in MUSCLE_NAMES) + tuple(f"force_{m}" for m in MUSCLE_NAMES)
@@ -464,9 +544,7 @@ def outputs_into(x, u, p, y):
     for m in range(N_MUSCLES):
         eps, rate = muscle_kinematics(p, m, q, qd)
         y[m] = eps
-        y[N_MUSCLES + m] = (muscle_block.muscle_force(p, MUSCLE_BASES[m], x[P0 + m] - p[P_ATM],
-                                                      eps, rate)
-                            if m < 2 * int(p[N_PAIRS]) else 0.0)
+        y[N_MUSCLES + m] = muscle_tension(x, p, m, eps, rate) if m < 2 * int(p[N_PAIRS]) else 0.0
     tau = np.empty(N_JOINTS)
     joint_torques_into(x, p, tau)
     for j in range(N_JOINTS):
