@@ -93,3 +93,11 @@ def test_frames_draw_the_leg_and_the_reference_pose(short):
         assert PlantTracking(short).render() is None
     with pytest.raises(ValueError, match="render_mode"):
         PlantTracking(short, render_mode="human")
+
+
+def test_a_knee_scenario_is_sent_to_the_knees_environment():
+    from pathlib import Path
+
+    knee = Path(__file__).resolve().parents[1] / "examples" / "knee_sine.toml"
+    with pytest.raises(ValueError, match="KneeTracking-v0"):
+        PlantTracking(knee)

@@ -243,6 +243,10 @@ def test_command_line_errors(tmp_path, capsys):
     assert "--margin" in capsys.readouterr().err
     with pytest.raises(SystemExit):
         main(["size", EXAMPLE, "--out", str(tmp_path / "c"), "--pulley-mm", "abc"])
+    assert main(["size", EXAMPLE, "--out", str(tmp_path / "d"), "--muscle",
+                 str(tmp_path / "missing.toml")]) == 2
+    err = capsys.readouterr().err
+    assert "muscle file (--muscle)" in err and "missing.toml" in err and "Traceback" not in err
 
 
 @pytest.mark.slow

@@ -80,6 +80,11 @@ def _plant_scenario(scenario):
     if isinstance(scenario, PlantScenario):
         return scenario
     if isinstance(scenario, (str, Path)):
+        from pamsim.checks.files import file_kind
+
+        if file_kind(scenario) == "knee":
+            raise ValueError(f"{scenario}: a knee scenario; pamsim/KneeTracking-v0 takes it "
+                             "(this environment takes plant scenarios, as the leg's)")
         return load_plant_scenario(scenario)
     raise TypeError("scenario must be a PlantScenario or a plant scenario file; got "
                     f"{type(scenario).__name__}")

@@ -134,9 +134,12 @@ def catalogue(files=(), friction_from: MuscleParams | None = None) -> list[Catal
 def _muscle_file(path: Path, friction: dict) -> CatalogueMuscle:
     from pydantic import ValidationError
 
-    from pamsim.config_io import describe_error, read_toml
+    from pamsim.config_io import ConfigError, describe_error, read_toml
 
-    data = read_toml(path)
+    class MuscleFileError(ConfigError):
+        kind = "muscle file (--muscle)"
+
+    data = read_toml(path, MuscleFileError)
     table = data.get("plant", {}).get("muscle") if isinstance(data.get("plant"), dict) else None
     table = table if table is not None else data.get("muscle")
     if not isinstance(table, dict):
