@@ -101,3 +101,32 @@ def test_a_knee_scenario_is_sent_to_the_knees_environment():
     knee = Path(__file__).resolve().parents[1] / "examples" / "knee_sine.toml"
     with pytest.raises(ValueError, match="KneeTracking-v0"):
         PlantTracking(knee)
+
+
+def test_the_vector_env_is_sync_vector_env_over_single_ones():
+    """Step for step, with random actions, through an autoreset: the same observations,
+    rewards, flags and infos as gymnasium's SyncVectorEnv over single environments."""
+    from gymnasium.vector import SyncVectorEnv
+
+    short = leg_defaults().with_values({"simulation.duration_s": 0.03})
+    n = 3
+    vector = gym.make_vec(LEG_ENV_ID, num_envs=n, scenario=short, threads=1)
+    sync = SyncVectorEnv([lambda: PlantTracking(short) for _ in range(n)])
+    a, _ = vector.reset(seed=0)
+    b, _ = sync.reset(seed=0)
+    np.testing.assert_array_equal(a, b)
+    rng = np.random.default_rng(7)
+    for step in range(70):  # two autoresets at 30 steps an episode
+        actions = rng.uniform(-1.0, 1.0, (n, vector.single_action_space.shape[0]))
+        va = vector.step(actions)
+        vb = sync.step(actions)
+        for x, y in zip(va[:4], vb[:4]):
+            np.testing.assert_array_equal(x, y)
+        assert sorted(va[4]) == sorted(vb[4])
+        for key in ("time_s", "_time_s", "command"):
+            if key in vb[4]:
+                np.testing.assert_array_equal(va[4][key], vb[4][key])
+        if "error" in vb[4]:
+            for name, values in vb[4]["error"].items():
+                np.testing.assert_array_equal(va[4]["error"][name], values)
+    assert vector.unwrapped.states.shape == (n, leg.N_STATES)

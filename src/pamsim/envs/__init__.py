@@ -22,7 +22,7 @@ except ImportError:  # pragma: no cover - depends on the installation
                       "pip install -e '.[gym]' from a clone") from None
 
 from pamsim.envs.knee_tracking import KneeTracking, KneeTrackingVector, PIDPolicy, TrackingTask
-from pamsim.envs.plant_tracking import PlantTracking
+from pamsim.envs.plant_tracking import PlantTracking, PlantTrackingVector
 from pamsim.envs.randomization import PlantRandomization
 
 ENV_ID = "pamsim/KneeTracking-v0"
@@ -32,7 +32,8 @@ if ENV_ID not in _gym.registry:
     _gym.register(id=ENV_ID, entry_point="pamsim.envs.knee_tracking:KneeTracking",
                   vector_entry_point="pamsim.envs.knee_tracking:KneeTrackingVector")
 if LEG_ENV_ID not in _gym.registry:
-    _gym.register(id=LEG_ENV_ID, entry_point="pamsim.envs.plant_tracking:PlantTracking")
+    _gym.register(id=LEG_ENV_ID, entry_point="pamsim.envs.plant_tracking:PlantTracking",
+                  vector_entry_point="pamsim.envs.plant_tracking:PlantTrackingVector")
 
 __all__ = ["ENV_ID", "KneeTracking", "KneeTrackingVector", "LEG_ENV_ID", "PIDPolicy",
-           "PlantRandomization", "PlantTracking", "TrackingTask"]
+           "PlantRandomization", "PlantTracking", "PlantTrackingVector", "TrackingTask"]

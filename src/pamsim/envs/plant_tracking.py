@@ -42,15 +42,21 @@ rendering
     (320, 320, 3) uint8 image, drawn by the plant module's ``drawing`` hook (the leg: a
     stick figure of thigh, shank and foot at the true angles over the reference's pose,
     :class:`pamsim.envs.render.LegDrawing`). A plant without the hook takes no render mode.
+
+:class:`PlantTrackingVector` (``gym.make_vec("pamsim/LegTracking-v0", num_envs=N)``) steps N
+of them in one compiled call, parallel over the cores, with Gymnasium's next-step autoreset.
 """
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 import gymnasium as gym
+import numba
 import numpy as np
 from gymnasium import spaces
+from gymnasium.utils import seeding
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
 
 from pamsim.controllers import table
 from pamsim.engine.dispatch import kernel
@@ -90,30 +96,9 @@ def _plant_scenario(scenario):
                     f"{type(scenario).__name__}")
 
 
-class PlantTracking(gym.Env):
-    """A plant scenario's plant tracking its references, one control period a step.
-
-    Parameters
-    ----------
-    scenario : PlantScenario, str or Path, optional
-        The plant scenario (or its TOML file): plant, references, duration, control rate
-        and integration (its controller's kind is not used: the policy is the controller).
-        Default: the leg on the shipped gait (:func:`default_leg_scenario`).
-    preview : int
-        Future reference samples of each coordinate in the observation (besides the
-        present).
-    preview_stride : int
-        Control periods between two preview samples.
-    failure_cost : float
-        Cost of a model failure per control period left [display unit^2].
-    render_mode : {None, "rgb_array"}
-        None (default): no rendering. ``"rgb_array"``: :meth:`render` returns the plant
-        now as an (H, W, 3) uint8 image.
-
-    See the module's documentation for the spaces, the reward and the episode.
-    """
-
-    metadata = {"render_modes": list(RENDER_MODES)}
+class PlantTask:
+    """What every episode of a plant tracking environment shares (its arguments are
+    :class:`PlantTracking`'s)."""
 
     def __init__(self, scenario=None, *, preview: int = 5, preview_stride: int = 10,
                  failure_cost: float = FAILURE_COST, render_mode: str | None = None):
@@ -146,98 +131,178 @@ class PlantTracking(gym.Env):
         self.control_period = float(run.times[1] - run.times[0])
         self.failure_cost = float(failure_cost)
         self.preview_offsets = np.arange(preview + 1, dtype=np.int64) * int(preview_stride)
-        self._value_columns = np.array([t.columns[0] for t in spec.tracked], dtype=np.int64)
-        self._tracked_states = np.array([t.state for t in spec.tracked], dtype=np.int64)
-        self._scales = np.array([t.display_scale for t in spec.tracked])
-        size = spec.n_measurements + self._value_columns.size * self.preview_offsets.size
+        self.value_columns = np.array([t.columns[0] for t in spec.tracked], dtype=np.int64)
+        self.tracked_states = np.array([t.state for t in spec.tracked], dtype=np.int64)
+        self.scales = np.array([t.display_scale for t in spec.tracked])
+        self.names = tuple(t.name for t in spec.tracked)
+        size = spec.n_measurements + self.value_columns.size * self.preview_offsets.size
         self.action_space = spaces.Box(-1.0, 1.0, (self.n_commands,), np.float64)
         self.observation_space = spaces.Box(-np.inf, np.inf, (size,), np.float64)
-        self.metadata = {**self.metadata, "render_fps": 1.0 / self.control_period}
-        self.render_mode = render_mode
-        self._drawing = plant_mod.drawing() if render_mode == "rgb_array" else None
-        self._allocate()
-        self._done = True
 
-    def _allocate(self) -> None:
-        run, spec = self.run, self.plant_spec
-        self.instants = np.zeros(1, dtype=np.int64)
-        self.x = np.zeros((1, spec.n_states))
-        self.p_live = np.zeros((1, run.p.size))
-        self.models = np.zeros((1, run.model.size))
-        self.references = np.zeros((1, *run.reference.shape))
-        self.gains = np.zeros((1, self.n_inputs))  # a one-row command table
-        self.controller_states = np.zeros((1, table.N_STATES))
-        self.schedule_values = np.zeros((1, *run.schedule_values.shape))
-        self.noise = np.zeros((1, *run.noise.shape))
-        self.history = np.zeros((1, run.delay + 1, self.n_inputs))
-        self.measurements = np.zeros((1, spec.n_measurements))
-        self.applied = np.zeros((1, self.n_inputs))
-        self.codes = np.zeros(1, dtype=np.int64)
-        self.failed_times = np.zeros(1)
+
+class PlantRuns:
+    """N runs of one task, stepped together by the compiled ``advance_batch``."""
+
+    def __init__(self, task: PlantTask, n: int, threads: int | None = None):
+        run, spec = task.run, task.plant_spec
+        self.task, self.n, self.threads = task, n, threads
+        self.instants = np.zeros(n, dtype=np.int64)
+        self.x = np.zeros((n, spec.n_states))
+        self.p_live = np.zeros((n, run.p.size))
+        self.models = np.zeros((n, run.model.size))
+        self.references = np.zeros((n, *run.reference.shape))
+        self.gains = np.zeros((n, task.n_inputs))  # a one-row command table per run
+        self.controller_states = np.zeros((n, table.N_STATES))
+        self.schedule_values = np.zeros((n, *run.schedule_values.shape))
+        self.noise = np.zeros((n, *run.noise.shape))
+        self.history = np.zeros((n, run.delay + 1, task.n_inputs))
+        self.measurements = np.zeros((n, spec.n_measurements))
+        self.applied = np.zeros((n, task.n_inputs))
+        self.codes = np.zeros(n, dtype=np.int64)
+        self.failed_times = np.zeros(n)
+        self.loaded = np.zeros(n, dtype=bool)
+        self._rows = np.arange(n)
+
+    def load(self, r: int) -> None:
+        """Start run ``r`` at the scenario's start, its sensors read at instant 0."""
+        run = self.task.run
+        self.instants[r] = 0
+        self.loaded[r] = True
+        self.x[r] = run.x0
+        self.p_live[r] = run.p
+        self.models[r] = run.model
+        self.references[r] = run.reference
+        for array in (self.history, self.gains, self.controller_states, self.applied):
+            array[r] = 0.0
+        self.codes[r], self.failed_times[r] = 0, 0.0
+        self.task.plant_module.measure_into(self.x[r], self.p_live[r], self.measurements[r])
+
+    def advance(self, actions: np.ndarray, skip: np.ndarray | None = None):
+        """Step every run (but those where ``skip`` is True) one control period:
+        ``(reward, terminated, truncated, errors)``, ``errors`` (n, coordinates) in each
+        coordinate's display unit (meaningless where skipped or failed)."""
+        task, run, tableau = self.task, self.task.run, self.task.tableau
+        self.gains[:, : task.n_commands] = actions
+        before = self.instants.copy()
+        if skip is not None:
+            self.codes[skip] = -1  # advance_batch leaves a run with a code alone
+        task.module.advance_batch(
+            self.instants, run.times, run.steps, run.dts, tableau.a, tableau.b, tableau.c,
+            self.x, self.p_live, self.models, self.references, self.gains,
+            self.controller_states, run.schedule_slots, self.schedule_values, self.noise,
+            run.quantum, self.history, run.delay, run.pressure_margin, self.measurements,
+            self.applied, self.codes, self.failed_times, threads=self.threads)
+        if skip is not None:
+            self.codes[skip] = 0
+        failed = self.codes > 0
+        references = self.references[self._rows[:, None], self.instants[:, None],
+                                     task.value_columns[None, :]]
+        errors = (references - self.x[:, task.tracked_states]) * task.scales
+        reward = -np.mean(errors * errors, axis=1)
+        if failed.any():
+            reward[failed] = -task.failure_cost * (task.m - before[failed])
+            errors[failed] = np.nan
+        truncated = (self.instants == task.m) & ~failed
+        return reward, failed, truncated, errors
+
+    def observations(self) -> np.ndarray:
+        """Every run's observation, shape (n, size)."""
+        task = self.task
+        index = np.minimum(self.instants[:, None] + task.preview_offsets[None, :], task.m)
+        previews = self.references[self._rows[:, None, None], index[:, :, None],
+                                   task.value_columns[None, None, :]]  # (n, preview, k)
+        return np.concatenate([self.measurements, previews.transpose(0, 2, 1).reshape(
+            self.n, -1)], axis=1)
+
+    def info(self, r: int, errors: np.ndarray) -> dict:
+        """The step's ``info`` of run ``r``."""
+        task = self.task
+        out = {"time_s": float(task.run.times[self.instants[r]]),
+               "error": dict(zip(task.names, (float(e) for e in errors[r]))),
+               "command": self.applied[r, : task.n_commands].copy()}
+        if self.codes[r] > 0:
+            code = int(self.codes[r])
+            out.update(failure=task.plant_spec.failures.get(code, f"failure {code}"),
+                       failure_code=code, failure_time_s=float(self.failed_times[r]))
+            out["time_s"] = out["failure_time_s"]
+        return out
+
+    def frame(self, r: int, drawing) -> np.ndarray:
+        """Run ``r`` now as an RGB image (the scenario's start before its first reset)."""
+        run = self.task.run
+        if not self.loaded[r]:
+            x, p, now = run.x0, run.p, 0
+        else:
+            x, p, now = self.x[r], self.p_live[r], int(self.instants[r])
+        return drawing.frame(x, p, run.reference[now, self.task.value_columns])
+
+
+class PlantTracking(gym.Env):
+    """A plant scenario's plant tracking its references, one control period a step.
+
+    Parameters
+    ----------
+    scenario : PlantScenario, str or Path, optional
+        The plant scenario (or its TOML file): plant, references, duration, control rate
+        and integration (its controller's kind is not used: the policy is the controller).
+        Default: the leg on the shipped gait (:func:`default_leg_scenario`).
+    preview : int
+        Future reference samples of each coordinate in the observation (besides the
+        present).
+    preview_stride : int
+        Control periods between two preview samples.
+    failure_cost : float
+        Cost of a model failure per control period left [display unit^2].
+    render_mode : {None, "rgb_array"}
+        None (default): no rendering. ``"rgb_array"``: :meth:`render` returns the plant
+        now as an (H, W, 3) uint8 image.
+
+    See the module's documentation for the spaces, the reward and the episode.
+    """
+
+    metadata = {"render_modes": list(RENDER_MODES)}
+
+    def __init__(self, scenario=None, *, preview: int = 5, preview_stride: int = 10,
+                 failure_cost: float = FAILURE_COST, render_mode: str | None = None):
+        self.task = task = PlantTask(scenario, preview=preview, preview_stride=preview_stride,
+                                     failure_cost=failure_cost, render_mode=render_mode)
+        self.scenario, self.plant_spec, self.run = task.scenario, task.plant_spec, task.run
+        self.n_commands, self.m = task.n_commands, task.m
+        self.control_period = task.control_period
+        self.action_space, self.observation_space = task.action_space, task.observation_space
+        self.metadata = {**self.metadata, "render_fps": 1.0 / task.control_period}
+        self.render_mode = render_mode
+        self._drawing = task.plant_module.drawing() if render_mode == "rgb_array" else None
+        self._runs = PlantRuns(task, 1, threads=1)
+        self._done = True
 
     @property
     def time(self) -> float:
         """Time of the present control instant [s]."""
-        return float(self.run.times[self.instants[0]])
+        return float(self.run.times[self._runs.instants[0]])
 
     @property
     def state(self) -> np.ndarray:
         """The plant's true state now (a copy; names in ``env.plant_spec.states``, SI)."""
-        return self.x[0].copy()
+        return self._runs.x[0].copy()
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         """Start an episode at the scenario's start (at rest at the references' first values)."""
         super().reset(seed=seed)
-        run = self.run
-        self.instants[0] = 0
-        self.x[0] = run.x0
-        self.p_live[0] = run.p
-        self.models[0] = run.model
-        self.references[0] = run.reference
-        for array in (self.history, self.gains, self.controller_states, self.applied):
-            array[0] = 0.0
-        self.codes[0], self.failed_times[0] = 0, 0.0
-        self.plant_module.measure_into(self.x[0], self.p_live[0], self.measurements[0])
+        self._runs.load(0)
         self._done = False
-        return self._observation(), {}
-
-    def _observation(self) -> np.ndarray:
-        index = np.minimum(self.instants[0] + self.preview_offsets, self.m)
-        previews = self.references[0][index][:, self._value_columns]  # (preview + 1, k)
-        return np.concatenate([self.measurements[0], previews.T.ravel()])
+        return self._runs.observations()[0], {}
 
     def step(self, action):
         """Apply the valve commands for one control period; see the module's documentation."""
         if self._done:
             raise RuntimeError("the episode is over (or was never started): call reset()")
-        run = self.run
-        self.gains[:, : self.n_commands] = _actions(action, (1, self.n_commands))
-        before = int(self.instants[0])
-        self.module.advance_batch(
-            self.instants, run.times, run.steps, run.dts, self.tableau.a, self.tableau.b,
-            self.tableau.c, self.x, self.p_live, self.models, self.references, self.gains,
-            self.controller_states, run.schedule_slots, self.schedule_values, self.noise,
-            run.quantum, self.history, run.delay, run.pressure_margin, self.measurements,
-            self.applied, self.codes, self.failed_times, threads=1)
-        now = int(self.instants[0])
-        errors = (self.references[0, now, self._value_columns]
-                  - self.x[0, self._tracked_states]) * self._scales
-        info = {"time_s": self.time, "error": dict(zip((t.name for t in self.plant_spec.tracked),
-                                                        errors.tolist())),
-                "command": self.applied[0, : self.n_commands].copy()}
-        terminated = bool(self.codes[0] > 0)
-        if terminated:
-            code = int(self.codes[0])
-            info.update(failure=self.plant_spec.failures.get(code, f"failure {code}"),
-                        failure_code=code, failure_time_s=float(self.failed_times[0]))
-            info["time_s"] = info["failure_time_s"]
-            reward = -self.failure_cost * (self.m - before)
-            info["error"] = {name: math.nan for name in info["error"]}
-        else:
-            reward = -float(np.mean(errors * errors))
-        truncated = (now == self.m) and not terminated
-        self._done = terminated or truncated
-        return self._observation(), float(reward), terminated, truncated, info
+        runs = self._runs
+        reward, terminated, truncated, errors = runs.advance(
+            _actions(action, (1, self.n_commands)))
+        self._done = bool(terminated[0] or truncated[0])
+        return (runs.observations()[0], float(reward[0]), bool(terminated[0]),
+                bool(truncated[0]), runs.info(0, errors))
 
     def render(self) -> np.ndarray | None:
         """The plant now as an (H, W, 3) uint8 RGB image (``render_mode="rgb_array"``), or
@@ -246,13 +311,96 @@ class PlantTracking(gym.Env):
             gym.logger.warn("render() was called without a render mode: make the environment "
                             "with render_mode=\"rgb_array\" to get frames")
             return None
-        run = self.run
-        if self._done and self.instants[0] == 0 and not self.x[0].any():
-            x, p, now = run.x0, run.p, 0
-        else:
-            x, p, now = self.x[0], self.p_live[0], int(self.instants[0])
-        reference = run.reference[now, self._value_columns]
-        return self._drawing.frame(x, p, reference)
+        return self._runs.frame(0, self._drawing)
 
 
-__all__ = ["DEFAULT", "PlantTracking", "default_leg_scenario"]
+class PlantTrackingVector(VectorEnv):
+    """N :class:`PlantTracking` environments stepped together in one compiled call.
+
+    Equal to ``gymnasium.vector.SyncVectorEnv`` over N :class:`PlantTracking` with the same
+    arguments (the same observations, rewards, flags and infos for the same actions), with
+    the next-step autoreset of Gymnasium's vector environments: the step after a
+    sub-environment's episode ends resets it (its action is ignored, its reward is 0).
+
+    Parameters
+    ----------
+    num_envs : int
+        N.
+    threads : int, optional
+        Threads of the compiled step (default: the cores available).
+    **kwargs
+        As for :class:`PlantTracking`; with ``render_mode="rgb_array"``, :meth:`render`
+        returns a tuple of N frames.
+    """
+
+    metadata = {"render_modes": list(RENDER_MODES), "autoreset_mode": AutoresetMode.NEXT_STEP}
+
+    def __init__(self, num_envs: int = 1, threads: int | None = None, **kwargs):
+        if not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
+            raise ValueError(f"num_envs must be a whole number >= 1; got {num_envs!r}")
+        if threads is not None and (not isinstance(threads, (int, np.integer)) or not
+                                    1 <= threads <= numba.config.NUMBA_NUM_THREADS):
+            raise ValueError(f"threads must be a whole number in [1, "
+                             f"{numba.config.NUMBA_NUM_THREADS}]; got {threads!r}")
+        render_mode = kwargs.get("render_mode")
+        self.task = task = PlantTask(kwargs.pop("scenario", None), **kwargs)
+        self.num_envs = int(num_envs)
+        self.scenario, self.plant_spec = task.scenario, task.plant_spec
+        self.single_action_space = task.action_space
+        self.single_observation_space = task.observation_space
+        self.action_space = batch_space(self.single_action_space, self.num_envs)
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+        self.metadata = {**self.metadata, "render_fps": 1.0 / task.control_period}
+        self.render_mode = render_mode
+        self._drawing = task.plant_module.drawing() if render_mode == "rgb_array" else None
+        self._runs = PlantRuns(task, self.num_envs, threads)
+        self._autoreset = np.zeros(self.num_envs, dtype=bool)
+        self._started = False
+
+    @property
+    def states(self) -> np.ndarray:
+        """The plants' true states now, shape (N, states) (a copy)."""
+        return self._runs.x.copy()
+
+    def reset(self, *, seed: int | list | None = None, options: dict | None = None):
+        """Reset every sub-environment (the plants are not random: a seed only seeds the
+        vector's generator)."""
+        if seed is not None:
+            first = seed if isinstance(seed, (int, np.integer)) else list(seed)[0]
+            self._np_random, self._np_random_seed = seeding.np_random(int(first))
+        for r in range(self.num_envs):
+            self._runs.load(r)
+        self._autoreset[:] = False
+        self._started = True
+        return self._runs.observations(), {}
+
+    def step(self, actions):
+        """Step the N plants one control period (autoresetting those whose episode ended)."""
+        if not self._started:
+            raise RuntimeError("call reset() before step()")
+        runs, n = self._runs, self.num_envs
+        resetting = self._autoreset.copy()
+        reward, terminated, truncated, errors = runs.advance(
+            _actions(actions, (n, self.task.n_commands)), skip=resetting)
+        infos: dict = {}
+        for r in range(n):
+            if resetting[r]:
+                runs.load(r)
+            else:
+                infos = self._add_info(infos, runs.info(r, errors), r)
+        reward[resetting] = 0.0
+        terminated[resetting] = False
+        truncated[resetting] = False
+        self._autoreset = terminated | truncated
+        return runs.observations(), reward, terminated, truncated, infos
+
+    def render(self) -> tuple[np.ndarray, ...] | None:
+        """The N plants now, one (H, W, 3) uint8 image each, or None without a render mode."""
+        if self._drawing is None:
+            gym.logger.warn("render() was called without a render mode: make the environment "
+                            "with render_mode=\"rgb_array\" to get frames")
+            return None
+        return tuple(self._runs.frame(r, self._drawing) for r in range(self.num_envs))
+
+
+__all__ = ["DEFAULT", "PlantTracking", "PlantTrackingVector", "default_leg_scenario"]
