@@ -130,3 +130,30 @@ def test_the_vector_env_is_sync_vector_env_over_single_ones():
             for name, values in vb[4]["error"].items():
                 np.testing.assert_array_equal(va[4]["error"][name], values)
     assert vector.unwrapped.states.shape == (n, leg.N_STATES)
+
+
+def test_domain_randomisation_draws_the_leg_at_each_reset(short):
+    """Every reset draws the plant from a +-10 % Monte Carlo over its parameters: the drawn
+    values are reported, lie within 10 % of the scenario's, reach the plant (its packed
+    vector), and a seed gives the same leg again; the vector env draws as single ones do."""
+    from gymnasium.vector import SyncVectorEnv
+
+    spec = {"monte_carlo": {"all_plant_parameters": True, "relative": 0.1}}
+    env = PlantTracking(short, randomize=spec)
+    _, first = env.reset(seed=4)
+    drawn = first["randomized"]
+    base = leg_defaults().plant
+    assert drawn["plant.body_mass_kg"] != base.body_mass_kg
+    assert abs(drawn["plant.body_mass_kg"] / base.body_mass_kg - 1.0) <= 0.1 + 1e-12
+    assert env._runs.p_live[0][leg.MASSES] != leg.pack(base)[leg.MASSES]
+    _, again = env.reset(seed=4)
+    assert again["randomized"] == drawn
+    _, other = env.reset(seed=5)
+    assert other["randomized"] != drawn
+    vector = gym.make_vec(LEG_ENV_ID, num_envs=2, scenario=short, randomize=spec, threads=1)
+    sync = SyncVectorEnv([lambda: PlantTracking(short, randomize=spec) for _ in range(2)])
+    a, infos_a = vector.reset(seed=10)
+    b, infos_b = sync.reset(seed=10)
+    np.testing.assert_array_equal(a, b)
+    for key, values in infos_b["randomized"].items():
+        np.testing.assert_array_equal(infos_a["randomized"][key], values)

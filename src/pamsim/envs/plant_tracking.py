@@ -61,6 +61,7 @@ from gymnasium.vector.utils import batch_space
 from pamsim.controllers import table
 from pamsim.engine.dispatch import kernel
 from pamsim.envs.knee_tracking import FAILURE_COST, RENDER_MODES, _actions
+from pamsim.envs.randomization import PlantRandomization
 from pamsim.run.simulation import (
     _prepare_other_plant,
     plant_module_of,
@@ -101,7 +102,8 @@ class PlantTask:
     :class:`PlantTracking`'s)."""
 
     def __init__(self, scenario=None, *, preview: int = 5, preview_stride: int = 10,
-                 failure_cost: float = FAILURE_COST, render_mode: str | None = None):
+                 failure_cost: float = FAILURE_COST, render_mode: str | None = None,
+                 randomize=None):
         for name, value, low in (("preview", preview, 0), ("preview_stride", preview_stride, 1)):
             if not isinstance(value, (int, np.integer)) or value < low:
                 raise ValueError(f"{name} must be a whole number >= {low}; got {value!r}")
@@ -116,14 +118,11 @@ class PlantTask:
         if render_mode is not None and not hasattr(plant_mod, "drawing"):
             raise ValueError(f"plant {spec.kind!r} has no drawing hook (drawing(shape) in "
                              f"{plant_mod.__name__}): make the environment without a render mode")
-        s = self.scenario.simulation
-        self.run = run = _prepare_other_plant(
-            plant_mod, self.scenario.plant, self.scenario.controller,
-            self.scenario.references(), duration=s.duration_s, time_step=s.time_step_s,
-            start=self.scenario.start_values(), model=None, mean_gauge_pressure=None,
-            disturbances=None, pressure_margin=s.pressure_margin)
         self.plant_module = plant_mod
-        self.tableau = resolve_method(s.method)
+        self.run = run = self.prepare(self.scenario)
+        self.randomization = (None if randomize is None
+                              else PlantRandomization(randomize, self.scenario))
+        self.tableau = resolve_method(self.scenario.simulation.method)
         self.module = kernel(run.plant, run.rhs, table.KIND, self.tableau)
         self.n_commands = int(plant_mod.n_commands(run.p))
         self.n_inputs = len(spec.commands)
@@ -138,6 +137,29 @@ class PlantTask:
         size = spec.n_measurements + self.value_columns.size * self.preview_offsets.size
         self.action_space = spaces.Box(-1.0, 1.0, (self.n_commands,), np.float64)
         self.observation_space = spaces.Box(-np.inf, np.inf, (size,), np.float64)
+
+    def prepare(self, scenario):
+        """The loop's arrays for a plant scenario of this plant."""
+        s = scenario.simulation
+        return _prepare_other_plant(
+            self.plant_module, scenario.plant, scenario.controller, scenario.references(),
+            duration=s.duration_s, time_step=s.time_step_s, start=scenario.start_values(),
+            model=None, mean_gauge_pressure=None, disturbances=None,
+            pressure_margin=s.pressure_margin)
+
+    def draw(self, rng) -> tuple:
+        """One episode's run and its info: the plant drawn from ``rng`` when randomised
+        (``info["randomized"]``: the drawn values by dotted path), else the scenario's."""
+        if self.randomization is None:
+            return self.run, {}
+        run, values = self.randomization.draw(rng, self.prepare)
+        nominal = self.run
+        if (run.p.shape != nominal.p.shape or run.rhs != nominal.rhs
+                or not np.array_equal(run.times, nominal.times)
+                or int(self.plant_module.n_commands(run.p)) != self.n_commands):
+            raise ValueError("domain randomisation changed what every episode must share (the "
+                             "flow law, the control instants, the valve commands)")
+        return run, {"randomized": values}
 
 
 class PlantRuns:
@@ -163,9 +185,10 @@ class PlantRuns:
         self.loaded = np.zeros(n, dtype=bool)
         self._rows = np.arange(n)
 
-    def load(self, r: int) -> None:
-        """Start run ``r`` at the scenario's start, its sensors read at instant 0."""
-        run = self.task.run
+    def load(self, r: int, run=None) -> None:
+        """Start run ``r`` at ``run``'s start (the scenario's by default), its sensors read
+        at instant 0."""
+        run = self.task.run if run is None else run
         self.instants[r] = 0
         self.loaded[r] = True
         self.x[r] = run.x0
@@ -256,6 +279,10 @@ class PlantTracking(gym.Env):
     render_mode : {None, "rgb_array"}
         None (default): no rendering. ``"rgb_array"``: :meth:`render` returns the plant
         now as an (H, W, 3) uint8 image.
+    randomize : str, Path, Sweep or dict, optional
+        Domain randomisation: a Monte Carlo sweep specification
+        (:class:`~pamsim.envs.randomization.PlantRandomization`, as for the knee) from
+        which every reset draws the plant; ``info["randomized"]`` holds the values.
 
     See the module's documentation for the spaces, the reward and the episode.
     """
@@ -263,9 +290,11 @@ class PlantTracking(gym.Env):
     metadata = {"render_modes": list(RENDER_MODES)}
 
     def __init__(self, scenario=None, *, preview: int = 5, preview_stride: int = 10,
-                 failure_cost: float = FAILURE_COST, render_mode: str | None = None):
+                 failure_cost: float = FAILURE_COST, render_mode: str | None = None,
+                 randomize=None):
         self.task = task = PlantTask(scenario, preview=preview, preview_stride=preview_stride,
-                                     failure_cost=failure_cost, render_mode=render_mode)
+                                     failure_cost=failure_cost, render_mode=render_mode,
+                                     randomize=randomize)
         self.scenario, self.plant_spec, self.run = task.scenario, task.plant_spec, task.run
         self.n_commands, self.m = task.n_commands, task.m
         self.control_period = task.control_period
@@ -289,9 +318,10 @@ class PlantTracking(gym.Env):
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         """Start an episode at the scenario's start (at rest at the references' first values)."""
         super().reset(seed=seed)
-        self._runs.load(0)
+        run, info = self.task.draw(self.np_random)
+        self._runs.load(0, run)
         self._done = False
-        return self._runs.observations()[0], {}
+        return self._runs.observations()[0], info
 
     def step(self, action):
         """Apply the valve commands for one control period; see the module's documentation."""
@@ -354,6 +384,7 @@ class PlantTrackingVector(VectorEnv):
         self.render_mode = render_mode
         self._drawing = task.plant_module.drawing() if render_mode == "rgb_array" else None
         self._runs = PlantRuns(task, self.num_envs, threads)
+        self._generators = [seeding.np_random()[0] for _ in range(self.num_envs)]
         self._autoreset = np.zeros(self.num_envs, dtype=bool)
         self._started = False
 
@@ -362,17 +393,30 @@ class PlantTrackingVector(VectorEnv):
         """The plants' true states now, shape (N, states) (a copy)."""
         return self._runs.x.copy()
 
-    def reset(self, *, seed: int | list | None = None, options: dict | None = None):
-        """Reset every sub-environment (the plants are not random: a seed only seeds the
-        vector's generator)."""
+    def _reset_one(self, r: int, seed: int | None, infos: dict) -> dict:
         if seed is not None:
-            first = seed if isinstance(seed, (int, np.integer)) else list(seed)[0]
-            self._np_random, self._np_random_seed = seeding.np_random(int(first))
-        for r in range(self.num_envs):
-            self._runs.load(r)
+            self._generators[r] = seeding.np_random(seed)[0]
+        run, info = self.task.draw(self._generators[r])
+        self._runs.load(r, run)
+        return self._add_info(infos, info, r)
+
+    def reset(self, *, seed: int | list | None = None, options: dict | None = None):
+        """Reset every sub-environment (``seed``: None, an int s for s, s + 1, ..., or a list)."""
+        if seed is None or isinstance(seed, (int, np.integer)):
+            seeds = [None if seed is None else int(seed) + i for i in range(self.num_envs)]
+        else:
+            seeds = list(seed)
+            if len(seeds) != self.num_envs:
+                raise ValueError(f"seed: a list of {self.num_envs} seeds is needed; got "
+                                 f"{len(seeds)}")
+        if seed is not None:
+            self._np_random, self._np_random_seed = seeding.np_random(seeds[0])
+        infos: dict = {}
+        for r, s in enumerate(seeds):
+            infos = self._reset_one(r, s, infos)
         self._autoreset[:] = False
         self._started = True
-        return self._runs.observations(), {}
+        return self._runs.observations(), infos
 
     def step(self, actions):
         """Step the N plants one control period (autoresetting those whose episode ended)."""
@@ -385,7 +429,7 @@ class PlantTrackingVector(VectorEnv):
         infos: dict = {}
         for r in range(n):
             if resetting[r]:
-                runs.load(r)
+                infos = self._reset_one(r, None, infos)
             else:
                 infos = self._add_info(infos, runs.info(r, errors), r)
         reward[resetting] = 0.0
