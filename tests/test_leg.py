@@ -591,6 +591,11 @@ def test_the_stiffness_controller_needs_a_3_3_pair():
         {"controller": {"kind": "leg-stiffness"}, "simulation.duration_s": 0.1})
     with pytest.raises(ValueError, match="3/3-pair"):
         five_three.run()
+    from pamsim.checks.preflight import preflight_plant
+    from pamsim.scenarios import ConfigError
+
+    with pytest.raises(ConfigError, match="controller: .*3/3-pair"):  # pamsim check says so
+        preflight_plant(five_three, "five_three.toml")
 
 
 def test_hysteresis_only_dissipates_and_creep_follows_its_law():

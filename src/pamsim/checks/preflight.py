@@ -127,12 +127,20 @@ def preflight_plant(scenario, source: str = "<scenario>") -> None:
 
     problems, _ = _timing_problems(scenario.simulation, scenario.controller)
     plant = plant_module_of(scenario.plant)
+    fits = False
     try:
         problem = fit_problem(controller_module_of(scenario.controller), plant.SPEC)
         if problem is not None:
             problems.append(f"controller: {problem}")
+        fits = problem is None
     except ValueError as error:
         problems.append(f"controller: {error}")
+    if fits:  # what the controller reads of the plant (e.g. its valves' layout)
+        try:
+            controller_module_of(scenario.controller).pack(scenario.controller,
+                                                           plant.pack(scenario.plant))
+        except ValueError as error:
+            problems.append(f"controller: {error}")
     values = scenario.start_values()
     try:
         p = plant.pack(scenario.plant)
