@@ -257,7 +257,7 @@ def inputs_of(applied):
             applied[6], applied[7])
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def lever_path_and_arm(p, lever, offset):
     """Path length [m] across a joint between a lever's attachment points and its signed
     moment arm ``-dL/dq`` [m], at ``offset = q - q_neutral`` [rad] (the law of cosines,
@@ -269,7 +269,7 @@ def lever_path_and_arm(p, lever, offset):
     return path, sign * a * b * math.sin(gamma) / path
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def muscle_arm(p, m, j, qj):
     """Signed moment arm [m] of muscle slot ``m`` at joint ``j`` at angle ``qj``: its
     pulley's, or its lever's at that angle (0 where it does not span the joint)."""
@@ -280,7 +280,7 @@ def muscle_arm(p, m, j, qj):
     return p[a + ARM_HIP + j]
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def muscle_kinematics(p, m, q, qd):
     """``(eps, eps_rate)`` of muscle slot ``m`` at joint angles ``q`` and rates ``qd``: the
     shortening of its path over each joint it spans (a pulley's ``r (q - q_neutral)``, a
@@ -302,7 +302,7 @@ def muscle_kinematics(p, m, q, qd):
     return p[a + EPS0] + travel / length, travel_rate / length
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def muscle_tension(x, p, m, eps, rate):
     """Tension of muscle slot ``m`` [N]: its static law at ``eps`` less its creep, minus its
     braid friction and hysteresis (paper Eqs. 2-3; the rig's laws), clamped at zero."""
@@ -459,18 +459,21 @@ def rhs_into(t, x, u, p, dx):
                                        flows[side], *gas)
             dx[AIR0 + m] = flows[side]
             hb = HYSTERESIS_BASES[m]
-            stroke_rate = p[base + REST_LENGTH] * rate
-            h = HYST0 + N_HYSTERESIS * m
-            if p[hb + HYSTERESIS_LAW] == BOUC_WEN:
-                dx[h] = bouc_wen_rate(x[h], p[hb + HYSTERESIS_STIFFNESS], p[hb + SLIP_FORCE],
-                                      p[hb + BOUC_WEN_EXPONENT], stroke_rate)
-            else:
-                for i in range(N_HYSTERESIS):
-                    dx[h + i] = element_rate(x[h + i], p[hb + ELEMENT_STIFFNESS + i],
-                                             p[hb + ELEMENT_SLIP + i], stroke_rate)
+            if p[hb + SLIP_FORCE] > 0.0:  # without hysteresis its elements stay at 0
+                stroke_rate = p[base + REST_LENGTH] * rate
+                h = HYST0 + N_HYSTERESIS * m
+                if p[hb + HYSTERESIS_LAW] == BOUC_WEN:
+                    dx[h] = bouc_wen_rate(x[h], p[hb + HYSTERESIS_STIFFNESS],
+                                          p[hb + SLIP_FORCE], p[hb + BOUC_WEN_EXPONENT],
+                                          stroke_rate)
+                else:
+                    for i in range(N_HYSTERESIS):
+                        dx[h + i] = element_rate(x[h + i], p[hb + ELEMENT_STIFFNESS + i],
+                                                 p[hb + ELEMENT_SLIP + i], stroke_rate)
             cb = CREEP_BASES[m]
-            dx[CREEP0 + m] = creep_rate(x[CREEP0 + m], x[P0 + m] - p[P_ATM],
-                                        p[cb + COMPLIANCE], p[cb + RETARDATION])
+            if p[cb + COMPLIANCE] > 0.0:  # without creep it stays at 0
+                dx[CREEP0 + m] = creep_rate(x[CREEP0 + m], x[P0 + m] - p[P_ATM],
+                                            p[cb + COMPLIANCE], p[cb + RETARDATION])
         tc = p[VALVE_BASES[k] + TIME_CONSTANT]
         if tc > 0.0:
             c = int(p[VALVE_BASES[k] + COMMAND_OFFSET])
@@ -492,6 +495,8 @@ def constrain(x, p):
     (locked joints are held by their zero acceleration)."""
     for m in range(2 * int(p[N_PAIRS])):
         hb = HYSTERESIS_BASES[m]
+        if p[hb + SLIP_FORCE] <= 0.0:
+            continue
         h = HYST0 + N_HYSTERESIS * m
         if p[hb + HYSTERESIS_LAW] == BOUC_WEN:
             x[h] = clamp_element(x[h], p[hb + SLIP_FORCE])
