@@ -56,6 +56,7 @@ def test_the_leg_with_hip_and_ankle_locked_is_the_paper_knee():
     1e-9 deg under the same PID: the same muscles, valve, pressures and equation of motion
     (the chain reduced to one segment), written apart."""
     from pamsim import simulate
+    from pamsim.app.air import air_use
     from pamsim.controllers.joint_pid import JointGains, JointPIDParams
     from pamsim.scenarios import paper_scenarios
     from pamsim.shapes import (
@@ -88,6 +89,10 @@ def test_the_leg_with_hip_and_ankle_locked_is_the_paper_knee():
         np.testing.assert_allclose(result["p_0a"], knee["p_flexor"], rtol=1e-12)
         np.testing.assert_allclose(result["p_0b"], knee["p_extensor"], rtol=1e-12)
         assert np.all(result["q_hip"] == 0.0) and np.all(result["q_ankle"] == 0.0)
+        drawn = air_use(knee)  # the air drawn from the supply, by the knee's rule
+        np.testing.assert_allclose(result.air_drawn()[:2], [drawn.flexor_kg, drawn.extensor_kg],
+                                   rtol=1e-9, atol=1e-12)
+        assert np.all(result.air_drawn()[2:] == 0.0)
 
 
 def test_a_pair_on_two_3_3_valves_is_the_knees_3_3_pair():
@@ -96,6 +101,7 @@ def test_a_pair_on_two_3_3_valves_is_the_knees_3_3_pair():
     on its "3/3-pair" valves to 1e-9 deg on the sine and the square; the commands are two,
     each the knee's."""
     from pamsim import simulate
+    from pamsim.app.air import air_use
     from pamsim.controllers.joint_pid import JointGains, JointPIDParams
     from pamsim.scenarios import paper_scenarios
     from pamsim.shapes import ConstantShape, CoordinateReferences, SineShape, SquareShape
@@ -119,6 +125,10 @@ def test_a_pair_on_two_3_3_valves_is_the_knees_3_3_pair():
         np.testing.assert_allclose(result["p_0b"], knee["p_extensor"], rtol=1e-12)
         np.testing.assert_allclose(result.commands[:, :2], knee.commands[:, :2], atol=1e-12)
         assert np.ptp(knee.commands[:, 1]) > 0.1  # the second valve does move
+        # the air each muscle draws from the supply: the knee's rule, on the leg's states
+        drawn = air_use(knee)
+        np.testing.assert_allclose(result.air_drawn()[:2], [drawn.flexor_kg, drawn.extensor_kg],
+                                   rtol=1e-9)
 
 
 def test_the_leg_moves_as_mujocos_chain_under_its_muscles_torques():

@@ -71,6 +71,11 @@ def _run_plant(args) -> int:
     figure = result.plot(title=f"{scenario.name}: NRMSE {metrics.nrmse_text()}")
     summary = {"scenario": scenario.name, "plant": scenario.spec.kind, "engine": args.engine,
                **metrics.as_dict(), "stats": result.stats}
+    air = result.air_drawn()
+    if air is not None:  # ISO 8778 normal litres, as the knee's
+        from pamsim.app.air import KG_PER_NORMAL_LITRE
+
+        summary["air_used_NL"] = float(sum(air)) / KG_PER_NORMAL_LITRE
     from pamsim.io import inside, name_problem
     from pamsim.run.simulation import plant_module_of
 

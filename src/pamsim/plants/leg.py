@@ -570,6 +570,43 @@ def outputs_along(states, commands, p) -> np.ndarray:
     return out
 
 
+def air_drawn(states: np.ndarray, commands: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """Air drawn from the supply by each muscle slot over a run [kg], shape (8,).
+
+    The knee's rule (:func:`pamsim.metrics.air_drawn`): over each control interval a
+    muscle whose valve path is open to the supply takes all the air that enters it, so its
+    draw is the growth of its ``air_<muscle>`` state over those intervals. A 5/3 pair's
+    first muscle is on the supply at an opening > 0 and its second at < 0; on 3/3 valves
+    each muscle at its own opening > 0; a lagged spool is judged by its mean opening over
+    the interval.
+
+    Parameters
+    ----------
+    states : ndarray (n + 1, N_STATES)
+        The states at the control instants.
+    commands : ndarray (n + 1, N_INPUTS)
+        The commands applied from each instant on.
+    p : ndarray
+        The packed leg.
+    """
+    from pamsim.metrics import interval_openings, on_supply
+
+    states, commands = np.asarray(states), np.asarray(commands)
+    gained = np.diff(states[:, AIR0:AIR0 + N_MUSCLES], axis=0)
+    out = np.zeros(N_MUSCLES)
+    for k in range(int(p[N_PAIRS])):
+        vb = VALVE_BASES[k]
+        c = int(p[vb + COMMAND_OFFSET])
+        three = p[vb + THREE_THREE] != 0.0
+        spools = states[:, [VALVE0 + k, VALVE0B + k if three else VALVE0 + k]]
+        held = commands[:-1, [c, c + 1 if three else c]]
+        openings = interval_openings(spools[:-1], spools[1:], held, p[vb + TIME_CONSTANT] > 0.0)
+        supplied = on_supply(openings, three)
+        for side in range(2):
+            out[2 * k + side] = float(np.sum(gained[:, 2 * k + side][supplied[:, side]]))
+    return out
+
+
 def static_torques(p: np.ndarray, x: np.ndarray) -> np.ndarray:
     """The muscles' (and stops') torques at rest in state ``x`` [N m]."""
     tau = np.empty(N_JOINTS)

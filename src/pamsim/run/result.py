@@ -153,6 +153,14 @@ class SimulationResult:
                 pass
         return text + ")"
 
+    def air_drawn(self) -> np.ndarray | None:
+        """Air drawn from the supply by each muscle [kg], for a plant other than the knee
+        that declares the rule (its module's ``air_drawn``, e.g. the leg's); None otherwise
+        (the knee's: :func:`pamsim.app.air.air_use`)."""
+        rule = getattr(self._plant, "air_drawn", None) if self.spec is not knee.SPEC else None
+        return None if rule is None else np.asarray(rule(self.states, self.commands,
+                                                          self.params))
+
     @cached_property
     def outputs(self) -> np.ndarray:
         """Plant outputs at every sample, shape (n, len(OUTPUT_NAMES))."""

@@ -44,7 +44,7 @@ from pamsim.scenarios import resolve_relative
 from pamsim.scenarios.plant import PlantScenario, dump_plant_scenario, validate_plant_scenario
 
 COLUMNS = ("controller", "reference", "disturbance", "coordinate", "rmse", "max_abs_error",
-           "unit", "nrmse_pct", "valve_saturation_pct", "command_rms_rate")
+           "unit", "nrmse_pct", "valve_saturation_pct", "air_use_NL", "command_rms_rate")
 CASE_KEYS = ("plant", "start", "simulation")
 #: Most samples of one trace kept for ``compare_traces.png``; most (reference, case) rows.
 TRACE_POINTS, MAX_TRACE_ROWS = 4000, 6
@@ -113,6 +113,19 @@ def load_plant_runs(spec, base: PlantScenario, folder: Path, source: str) -> lis
     return runs
 
 
+def _air_use(scenario, states, commands) -> float:
+    """Air drawn from the supply over a run [NL, ISO 8778] by the plant's own rule (its
+    module's ``air_drawn``); NaN for a plant that declares none."""
+    from pamsim.app.air import KG_PER_NORMAL_LITRE
+    from pamsim.run.simulation import plant_module_of
+
+    module = plant_module_of(scenario.plant)
+    rule = getattr(module, "air_drawn", None)
+    if rule is None:
+        return math.nan
+    return float(np.sum(rule(states, commands, module.pack(scenario.plant)))) / KG_PER_NORMAL_LITRE
+
+
 def run_plant_compare(runs: list[PlantRun], progress: bool = True) -> list[dict]:
     """Run every comparison on the batch engine, a group per controller kind and
     integration; rows of :data:`COLUMNS` (and ``failed``), a row per run and coordinate
@@ -155,6 +168,7 @@ def run_plant_compare(runs: list[PlantRun], progress: bool = True) -> list[dict]
             used = commands[:, :run.scenario.plant_commands()]
             reference = run.scenario.references().rows(batch.time)
             extra = {"valve_saturation_pct": saturation_share(used),
+                     "air_use_NL": _air_use(run.scenario, states, commands),
                      "command_rms_rate": command_rms_rate(batch.time, used)}
             per = []
             for c, tracked in enumerate(spec.tracked):
@@ -182,12 +196,12 @@ def run_plant_compare(runs: list[PlantRun], progress: bool = True) -> list[dict]
 
 def _row(run: PlantRun, coordinate: str, rmse=math.nan, max_abs_error=math.nan, unit="",
          nrmse_pct=None, valve_saturation_pct=math.nan, command_rms_rate=math.nan,
-         failed="") -> dict:
+         air_use_NL=math.nan, failed="") -> dict:
     return {"controller": run.controller, "reference": run.reference, "disturbance": run.case,
             "coordinate": coordinate, "rmse": rmse, "max_abs_error": max_abs_error,
             "unit": unit, "nrmse_pct": math.nan if nrmse_pct is None else nrmse_pct,
-            "valve_saturation_pct": valve_saturation_pct, "command_rms_rate": command_rms_rate,
-            "failed": failed}
+            "valve_saturation_pct": valve_saturation_pct, "air_use_NL": air_use_NL,
+            "command_rms_rate": command_rms_rate, "failed": failed}
 
 
 def plant_compare_csv(rows: list[dict]) -> str:
