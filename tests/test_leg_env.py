@@ -157,3 +157,23 @@ def test_domain_randomisation_draws_the_leg_at_each_reset(short):
     np.testing.assert_array_equal(a, b)
     for key, values in infos_b["randomized"].items():
         np.testing.assert_array_equal(infos_a["randomized"][key], values)
+
+
+def test_the_air_penalty_counts_the_runs_air_step_by_step(short):
+    """With an air penalty each step's reward loses the air drawn during it; summed over an
+    episode of a run's played-back commands, the air is the run's (its whole-run count)."""
+    from pamsim.app.air import KG_PER_NORMAL_LITRE
+
+    run = short.run()
+    env = PlantTracking(short, air_penalty=2.0)
+    env.reset(seed=0)
+    total = 0.0
+    for k in range(run.time.size - 1):
+        _, reward, _, _, info = env.step(run.commands[k, :env.n_commands])
+        errors = np.array(list(info["error"].values()))
+        assert reward == pytest.approx(-np.mean(errors ** 2) - 2.0 * info["air_used_NL"],
+                                       rel=1e-12, abs=1e-12)
+        total += info["air_used_NL"]
+    whole = float(np.sum(run.air_drawn())) / KG_PER_NORMAL_LITRE
+    assert whole > 0.0
+    assert total == pytest.approx(whole, rel=1e-9)

@@ -22,10 +22,12 @@ observation
     control instants spaced by ``preview_stride`` periods (held past the end). Unbounded:
     a plant of your own declares no ranges.
 reward
-    ``-mean_c (e_c / 1 display unit)^2`` per step: the mean over the tracked coordinates
-    of the square tracking error at the end of the step, in each coordinate's display
-    unit (degrees for the leg's joints). An episode's mean reward is minus the mean
-    square error averaged over the coordinates.
+    ``-mean_c (e_c / 1 display unit)^2 - air_penalty * V`` per step: the mean over the
+    tracked coordinates of the square tracking error at the end of the step, in each
+    coordinate's display unit (degrees for the leg's joints), and, for a plant that declares
+    its air rule (``air_drawn``, as the leg does), the air ``V`` [NL, ISO 8778] drawn from
+    the supply during the step (``info["air_used_NL"]``). Without the penalty an episode's
+    mean reward is minus the mean square error averaged over the coordinates.
 termination
     A model failure (a non-finite state, a pressure outside (0, supply], a stretched
     muscle): ``terminated`` with ``info["failure"]``, ``info["failure_code"]`` and
@@ -103,12 +105,14 @@ class PlantTask:
 
     def __init__(self, scenario=None, *, preview: int = 5, preview_stride: int = 10,
                  failure_cost: float = FAILURE_COST, render_mode: str | None = None,
-                 randomize=None):
+                 randomize=None, air_penalty: float = 0.0):
         for name, value, low in (("preview", preview, 0), ("preview_stride", preview_stride, 1)):
             if not isinstance(value, (int, np.integer)) or value < low:
                 raise ValueError(f"{name} must be a whole number >= {low}; got {value!r}")
-        if not (np.isfinite(failure_cost) and failure_cost >= 0.0):
-            raise ValueError(f"failure_cost must be a finite number >= 0; got {failure_cost!r}")
+        for name, value in (("failure_cost", failure_cost), ("air_penalty", air_penalty)):
+            if not (np.isfinite(value) and value >= 0.0):
+                raise ValueError(f"{name} must be a finite number >= 0; got {value!r}")
+        self.air_penalty = float(air_penalty)
         if render_mode is not None and render_mode not in RENDER_MODES:
             raise ValueError(f"render_mode must be None or one of {', '.join(RENDER_MODES)}; "
                              f"got {render_mode!r}")
@@ -119,6 +123,10 @@ class PlantTask:
             raise ValueError(f"plant {spec.kind!r} has no drawing hook (drawing(shape) in "
                              f"{plant_mod.__name__}): make the environment without a render mode")
         self.plant_module = plant_mod
+        self.air_rule = getattr(plant_mod, "air_drawn", None)
+        if self.air_penalty > 0.0 and self.air_rule is None:
+            raise ValueError(f"air_penalty: plant {spec.kind!r} declares no air rule "
+                             f"(air_drawn in {plant_mod.__name__})")
         self.run = run = self.prepare(self.scenario)
         self.randomization = (None if randomize is None
                               else PlantRandomization(randomize, self.scenario))
@@ -183,6 +191,7 @@ class PlantRuns:
         self.codes = np.zeros(n, dtype=np.int64)
         self.failed_times = np.zeros(n)
         self.loaded = np.zeros(n, dtype=bool)
+        self.air = np.zeros(n)  # the last step's air drawn [NL], with an air penalty
         self._rows = np.arange(n)
 
     def load(self, r: int, run=None) -> None:
@@ -207,6 +216,7 @@ class PlantRuns:
         task, run, tableau = self.task, self.task.run, self.task.tableau
         self.gains[:, : task.n_commands] = actions
         before = self.instants.copy()
+        start = self.x.copy() if task.air_penalty > 0.0 else None
         if skip is not None:
             self.codes[skip] = -1  # advance_batch leaves a run with a code alone
         task.module.advance_batch(
@@ -222,6 +232,16 @@ class PlantRuns:
                                      task.value_columns[None, :]]
         errors = (references - self.x[:, task.tracked_states]) * task.scales
         reward = -np.mean(errors * errors, axis=1)
+        self.air = np.zeros(self.n)
+        if start is not None:
+            from pamsim.app.air import KG_PER_NORMAL_LITRE
+
+            stepped = np.flatnonzero(~failed if skip is None else ~failed & ~skip)
+            for r in stepped:
+                held = np.stack([self.applied[r], self.applied[r]])
+                self.air[r] = float(np.sum(task.air_rule(np.stack([start[r], self.x[r]]), held,
+                                                         self.p_live[r]))) / KG_PER_NORMAL_LITRE
+            reward -= task.air_penalty * self.air
         if failed.any():
             reward[failed] = -task.failure_cost * (task.m - before[failed])
             errors[failed] = np.nan
@@ -243,6 +263,8 @@ class PlantRuns:
         out = {"time_s": float(task.run.times[self.instants[r]]),
                "error": dict(zip(task.names, (float(e) for e in errors[r]))),
                "command": self.applied[r, : task.n_commands].copy()}
+        if task.air_penalty > 0.0:
+            out["air_used_NL"] = float(self.air[r])
         if self.codes[r] > 0:
             code = int(self.codes[r])
             out.update(failure=task.plant_spec.failures.get(code, f"failure {code}"),
@@ -283,6 +305,9 @@ class PlantTracking(gym.Env):
         Domain randomisation: a Monte Carlo sweep specification
         (:class:`~pamsim.envs.randomization.PlantRandomization`, as for the knee) from
         which every reset draws the plant; ``info["randomized"]`` holds the values.
+    air_penalty : float
+        Weight of the air drawn from the supply in the reward [display unit^2 per normal
+        litre], for a plant that declares its air rule.
 
     See the module's documentation for the spaces, the reward and the episode.
     """
@@ -291,10 +316,10 @@ class PlantTracking(gym.Env):
 
     def __init__(self, scenario=None, *, preview: int = 5, preview_stride: int = 10,
                  failure_cost: float = FAILURE_COST, render_mode: str | None = None,
-                 randomize=None):
+                 randomize=None, air_penalty: float = 0.0):
         self.task = task = PlantTask(scenario, preview=preview, preview_stride=preview_stride,
                                      failure_cost=failure_cost, render_mode=render_mode,
-                                     randomize=randomize)
+                                     randomize=randomize, air_penalty=air_penalty)
         self.scenario, self.plant_spec, self.run = task.scenario, task.plant_spec, task.run
         self.n_commands, self.m = task.n_commands, task.m
         self.control_period = task.control_period
