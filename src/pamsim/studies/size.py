@@ -768,6 +768,7 @@ class LegSizeResult:
     demand_time: np.ndarray
     demand_q: np.ndarray
     demand_torque: np.ndarray
+    demand_qd: np.ndarray
     period_s: float
     margin: float
     cost: str
@@ -922,7 +923,7 @@ def size_leg(scenario, *, margin: float = LEG_MARGIN, cost: str = "volume", musc
             notes.append(f"pair {pair.name!r}: the rest length ({l0:g} m) is at an end of the "
                          "range searched")
     result = LegSizeResult(pairs=pairs, kept=kept, demand_time=time, demand_q=q,
-                           demand_torque=torque, period_s=period, margin=margin, cost=cost,
+                           demand_torque=torque, demand_qd=qd, period_s=period, margin=margin, cost=cost,
                            catalogue=entries, chosen=chosen, notes=notes)
     result.scenario = sized_leg_scenario(scenario, result)
     return result
@@ -989,8 +990,12 @@ def plot_leg_size(scenario, result: LegSizeResult):
                     f"{1e3 * radius:.0f} mm, r0 {muscle.radius_mm:g} mm, eps0 {contraction:.2f}")
             ax.plot(np.degrees(wide), np.where(inside, sign * least * radius, np.nan),
                     color=color, ls=style, lw=1.3)
+        rate = rp * sign * result.demand_qd[:, j] / l0
+        friction = _friction(entry.muscle, rate) - _friction(entry.muscle, -rate)
         ax.plot(np.degrees(q), result.demand_torque[:, j], color="C3", lw=1.5,
                 label="needed over one period (the chain's inverse dynamics)")
+        ax.plot(np.degrees(q), result.demand_torque[:, j] + sign * rp * friction, color="C1",
+                lw=1.0, ls=":", label="... and the sized muscles' braid friction")
         ax.axhline(0.0, color="0.8", lw=0.8)
         ax.set_title(f"pair {pair.name!r} at the {JOINTS[j]}", fontsize=9, loc="left")
         ax.set_xlabel(f"{JOINTS[j]} angle [deg]")
