@@ -415,58 +415,24 @@ class KneeTracking(gym.Env):
         return self._runs.frame(0, self._drawing)
 
 
-class KneeTrackingVector(VectorEnv):
-    """N :class:`KneeTracking` environments stepped together in one compiled call.
+def check_vector_arguments(num_envs, threads) -> None:
+    """A vector environment's size and thread count, or a ValueError saying what they must be."""
+    if not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
+        raise ValueError(f"num_envs must be a whole number >= 1; got {num_envs!r}")
+    if threads is not None and (not isinstance(threads, (int, np.integer)) or not
+                                1 <= threads <= numba.config.NUMBA_NUM_THREADS):
+        raise ValueError(f"threads must be a whole number in [1, "
+                         f"{numba.config.NUMBA_NUM_THREADS}]; got {threads!r}")
 
-    Equal to ``gymnasium.vector.SyncVectorEnv`` over N :class:`KneeTracking` with the
-    same arguments (the same observations, rewards, flags and infos for the same
-    seeds and actions), with the next-step autoreset of Gymnasium's vector
-    environments: the step after a sub-environment's episode ends resets it (its
-    action is ignored, its reward is 0). ``reset(seed=s)`` seeds sub-environment
-    ``i`` with ``s + i``.
 
-    Parameters
-    ----------
-    num_envs : int
-        N, the number of knees.
-    threads : int, optional
-        Threads of the compiled step (default: the cores available). Every step
-        synchronises them, so on a machine that other work keeps busy one thread
-        can be the faster (``benchmarks/bench_envs.py`` shows both).
-    **kwargs
-        As for :class:`KneeTracking`; with ``render_mode="rgb_array"``, :meth:`render`
-        returns a tuple of N frames.
-    """
-
-    metadata = {"render_modes": list(RENDER_MODES), "autoreset_mode": AutoresetMode.NEXT_STEP}
-
-    def __init__(self, num_envs: int = 1, threads: int | None = None, **kwargs):
-        if not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
-            raise ValueError(f"num_envs must be a whole number >= 1; got {num_envs!r}")
-        if threads is not None and (not isinstance(threads, (int, np.integer)) or not
-                                    1 <= threads <= numba.config.NUMBA_NUM_THREADS):
-            raise ValueError(f"threads must be a whole number in [1, "
-                             f"{numba.config.NUMBA_NUM_THREADS}]; got {threads!r}")
-        render_mode = kwargs.pop("render_mode", None)
-        _check_render_mode(render_mode)
-        self.task = TrackingTask(kwargs.pop("scenario", None), **kwargs)
-        self.num_envs = int(num_envs)
-        self.scenario = self.task.scenario
-        self.single_action_space = self.task.action_space
-        self.single_observation_space = self.task.observation_space
-        self.action_space = batch_space(self.single_action_space, self.num_envs)
-        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
-        self.metadata = {**self.metadata, "render_fps": 1.0 / self.task.control_period}
-        self.render_mode = render_mode
-        self._drawing = KneeDrawing() if render_mode == "rgb_array" else None
-        self._runs = KneeRuns(self.task, self.num_envs, threads)
-        self._generators = [seeding.np_random()[0] for _ in range(self.num_envs)]
-        self._autoreset = np.zeros(self.num_envs, dtype=bool)
-        self._started = False
+class SeededVectorEnv(VectorEnv):
+    """What pamsim's vector environments share: one generator per sub-environment (seeded
+    ``s + i`` by ``reset(seed=s)``), the reset that draws each episode's run from its task
+    (``task.draw``) into the runs (``_runs.load``), the true states and the frames."""
 
     @property
     def states(self) -> np.ndarray:
-        """The plants' true states now, shape (N, 8) (a copy)."""
+        """The plants' true states now, shape (N, states) (a copy)."""
         return self._runs.x.copy()
 
     def _reset_one(self, r: int, seed: int | None, infos: dict) -> dict:
@@ -494,6 +460,61 @@ class KneeTrackingVector(VectorEnv):
         self._started = True
         return self._runs.observations(), infos
 
+    def render(self) -> tuple[np.ndarray, ...] | None:
+        """The N plants now, one (H, W, 3) uint8 RGB image each (``render_mode="rgb_array"``,
+        as ``SyncVectorEnv`` returns its sub-environments' frames), or None without a
+        render mode."""
+        if self._drawing is None:
+            gym.logger.warn("render() was called without a render mode: make the environment "
+                            "with render_mode=\"rgb_array\" to get frames")
+            return None
+        return tuple(self._runs.frame(r, self._drawing) for r in range(self.num_envs))
+
+
+class KneeTrackingVector(SeededVectorEnv):
+    """N :class:`KneeTracking` environments stepped together in one compiled call.
+
+    Equal to ``gymnasium.vector.SyncVectorEnv`` over N :class:`KneeTracking` with the
+    same arguments (the same observations, rewards, flags and infos for the same
+    seeds and actions), with the next-step autoreset of Gymnasium's vector
+    environments: the step after a sub-environment's episode ends resets it (its
+    action is ignored, its reward is 0). ``reset(seed=s)`` seeds sub-environment
+    ``i`` with ``s + i``.
+
+    Parameters
+    ----------
+    num_envs : int
+        N, the number of knees.
+    threads : int, optional
+        Threads of the compiled step (default: the cores available). Every step
+        synchronises them, so on a machine that other work keeps busy one thread
+        can be the faster (``benchmarks/bench_envs.py`` shows both).
+    **kwargs
+        As for :class:`KneeTracking`; with ``render_mode="rgb_array"``, :meth:`render`
+        returns a tuple of N frames.
+    """
+
+    metadata = {"render_modes": list(RENDER_MODES), "autoreset_mode": AutoresetMode.NEXT_STEP}
+
+    def __init__(self, num_envs: int = 1, threads: int | None = None, **kwargs):
+        check_vector_arguments(num_envs, threads)
+        render_mode = kwargs.pop("render_mode", None)
+        _check_render_mode(render_mode)
+        self.task = TrackingTask(kwargs.pop("scenario", None), **kwargs)
+        self.num_envs = int(num_envs)
+        self.scenario = self.task.scenario
+        self.single_action_space = self.task.action_space
+        self.single_observation_space = self.task.observation_space
+        self.action_space = batch_space(self.single_action_space, self.num_envs)
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+        self.metadata = {**self.metadata, "render_fps": 1.0 / self.task.control_period}
+        self.render_mode = render_mode
+        self._drawing = KneeDrawing() if render_mode == "rgb_array" else None
+        self._runs = KneeRuns(self.task, self.num_envs, threads)
+        self._generators = [seeding.np_random()[0] for _ in range(self.num_envs)]
+        self._autoreset = np.zeros(self.num_envs, dtype=bool)
+        self._started = False
+
     def step(self, actions):
         """Step the N knees one control period (autoresetting those whose episode ended)."""
         if not self._started:
@@ -520,16 +541,6 @@ class KneeTrackingVector(VectorEnv):
         truncated[resetting] = False
         self._autoreset = terminated | truncated
         return runs.observations(), reward, terminated, truncated, infos
-
-    def render(self) -> tuple[np.ndarray, ...] | None:
-        """The N knees now, one (H, W, 3) uint8 RGB image each (``render_mode="rgb_array"``,
-        as ``SyncVectorEnv`` returns its sub-environments' frames), or None without a
-        render mode."""
-        if self._drawing is None:
-            gym.logger.warn("render() was called without a render mode: make the environment "
-                            "with render_mode=\"rgb_array\" to get frames")
-            return None
-        return tuple(self._runs.frame(r, self._drawing) for r in range(self.num_envs))
 
 
 class PIDPolicy:

@@ -53,16 +53,21 @@ from __future__ import annotations
 from pathlib import Path
 
 import gymnasium as gym
-import numba
 import numpy as np
 from gymnasium import spaces
 from gymnasium.utils import seeding
-from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector import AutoresetMode
 from gymnasium.vector.utils import batch_space
 
 from pamsim.controllers import table
 from pamsim.engine.dispatch import kernel
-from pamsim.envs.knee_tracking import FAILURE_COST, RENDER_MODES, _actions
+from pamsim.envs.knee_tracking import (
+    FAILURE_COST,
+    RENDER_MODES,
+    SeededVectorEnv,
+    _actions,
+    check_vector_arguments,
+)
 from pamsim.envs.randomization import PlantRandomization
 from pamsim.run.simulation import (
     _prepare_other_plant,
@@ -369,7 +374,7 @@ class PlantTracking(gym.Env):
         return self._runs.frame(0, self._drawing)
 
 
-class PlantTrackingVector(VectorEnv):
+class PlantTrackingVector(SeededVectorEnv):
     """N :class:`PlantTracking` environments stepped together in one compiled call.
 
     Equal to ``gymnasium.vector.SyncVectorEnv`` over N :class:`PlantTracking` with the same
@@ -391,12 +396,7 @@ class PlantTrackingVector(VectorEnv):
     metadata = {"render_modes": list(RENDER_MODES), "autoreset_mode": AutoresetMode.NEXT_STEP}
 
     def __init__(self, num_envs: int = 1, threads: int | None = None, **kwargs):
-        if not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
-            raise ValueError(f"num_envs must be a whole number >= 1; got {num_envs!r}")
-        if threads is not None and (not isinstance(threads, (int, np.integer)) or not
-                                    1 <= threads <= numba.config.NUMBA_NUM_THREADS):
-            raise ValueError(f"threads must be a whole number in [1, "
-                             f"{numba.config.NUMBA_NUM_THREADS}]; got {threads!r}")
+        check_vector_arguments(num_envs, threads)
         render_mode = kwargs.get("render_mode")
         self.task = task = PlantTask(kwargs.pop("scenario", None), **kwargs)
         self.num_envs = int(num_envs)
@@ -412,36 +412,6 @@ class PlantTrackingVector(VectorEnv):
         self._generators = [seeding.np_random()[0] for _ in range(self.num_envs)]
         self._autoreset = np.zeros(self.num_envs, dtype=bool)
         self._started = False
-
-    @property
-    def states(self) -> np.ndarray:
-        """The plants' true states now, shape (N, states) (a copy)."""
-        return self._runs.x.copy()
-
-    def _reset_one(self, r: int, seed: int | None, infos: dict) -> dict:
-        if seed is not None:
-            self._generators[r] = seeding.np_random(seed)[0]
-        run, info = self.task.draw(self._generators[r])
-        self._runs.load(r, run)
-        return self._add_info(infos, info, r)
-
-    def reset(self, *, seed: int | list | None = None, options: dict | None = None):
-        """Reset every sub-environment (``seed``: None, an int s for s, s + 1, ..., or a list)."""
-        if seed is None or isinstance(seed, (int, np.integer)):
-            seeds = [None if seed is None else int(seed) + i for i in range(self.num_envs)]
-        else:
-            seeds = list(seed)
-            if len(seeds) != self.num_envs:
-                raise ValueError(f"seed: a list of {self.num_envs} seeds is needed; got "
-                                 f"{len(seeds)}")
-        if seed is not None:
-            self._np_random, self._np_random_seed = seeding.np_random(seeds[0])
-        infos: dict = {}
-        for r, s in enumerate(seeds):
-            infos = self._reset_one(r, s, infos)
-        self._autoreset[:] = False
-        self._started = True
-        return self._runs.observations(), infos
 
     def step(self, actions):
         """Step the N plants one control period (autoresetting those whose episode ended)."""
@@ -462,14 +432,6 @@ class PlantTrackingVector(VectorEnv):
         truncated[resetting] = False
         self._autoreset = terminated | truncated
         return runs.observations(), reward, terminated, truncated, infos
-
-    def render(self) -> tuple[np.ndarray, ...] | None:
-        """The N plants now, one (H, W, 3) uint8 image each, or None without a render mode."""
-        if self._drawing is None:
-            gym.logger.warn("render() was called without a render mode: make the environment "
-                            "with render_mode=\"rgb_array\" to get frames")
-            return None
-        return tuple(self._runs.frame(r, self._drawing) for r in range(self.num_envs))
 
 
 __all__ = ["DEFAULT", "PlantTracking", "PlantTrackingVector", "default_leg_scenario"]

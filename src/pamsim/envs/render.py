@@ -75,8 +75,9 @@ def _capsule(image: np.ndarray, a, b, radius: float, colour, alpha: float = 1.0)
     patch += (np.asarray(colour, dtype=np.float32) - patch) * cover[:, :, None]
 
 
-class KneeDrawing:
-    """Draws frames of one knee; geometry and pressures from its packed parameters.
+class Drawing:
+    """A frame's size and its two buffers (the background, the image being drawn), which a
+    plant's drawing reuses from frame to frame.
 
     Parameters
     ----------
@@ -89,6 +90,10 @@ class KneeDrawing:
         self._background = np.empty((*self.shape, 3), dtype=np.float32)
         self._background[:] = BACKGROUND
         self._image = np.empty_like(self._background)
+
+
+class KneeDrawing(Drawing):
+    """Draws frames of one knee; geometry and pressures from its packed parameters."""
 
     def frame(self, x: np.ndarray, p: np.ndarray, reference: float | None) -> np.ndarray:
         """The knee in state ``x`` with parameters ``p`` (SI), and the reference angle
@@ -141,22 +146,10 @@ class KneeDrawing:
         return (image + 0.5).astype(np.uint8)  # rounded: every value lies in [0, 255]
 
 
-class LegDrawing:
+class LegDrawing(Drawing):
     """Draws frames of one leg (:mod:`pamsim.plants.leg`): the hip fixed at the top, the
     thigh, shank and foot at the joint angles (:func:`pamsim.plants.leg.joint_positions`,
-    the leg facing right), and the reference's pose as a faint green figure behind it.
-
-    Parameters
-    ----------
-    shape : (int, int)
-        Frame height and width [pixels].
-    """
-
-    def __init__(self, shape: tuple[int, int] = FRAME_SHAPE):
-        self.shape = (int(shape[0]), int(shape[1]))
-        self._background = np.empty((*self.shape, 3), dtype=np.float32)
-        self._background[:] = BACKGROUND
-        self._image = np.empty_like(self._background)
+    the leg facing right), and the reference's pose as a faint green figure behind it."""
 
     def frame(self, x: np.ndarray, p: np.ndarray, reference=None) -> np.ndarray:
         """The leg in state ``x`` with parameters ``p`` (SI), and the reference's joint
@@ -193,4 +186,4 @@ class LegDrawing:
         return np.clip(image + 0.5, 0.0, 255.0).astype(np.uint8)
 
 
-__all__ = ["FRAME_SHAPE", "KneeDrawing", "LegDrawing", "pressure_colour"]
+__all__ = ["FRAME_SHAPE", "Drawing", "KneeDrawing", "LegDrawing", "pressure_colour"]
