@@ -86,8 +86,10 @@ def test_the_leg_with_hip_and_ankle_locked_is_the_paper_knee():
         np.testing.assert_allclose(result["reference_q_knee"], knee["reference"], rtol=0,
                                    atol=1e-15)
         assert np.degrees(np.max(np.abs(result["q_knee"] - knee["theta"]))) < 1e-9, name
-        np.testing.assert_allclose(result["p_0a"], knee["p_flexor"], rtol=1e-12)
-        np.testing.assert_allclose(result["p_0b"], knee["p_extensor"], rtol=1e-12)
+        # written and compiled apart: 1e-9 relative (about 4.5e6 ulp), robust to a CPU that
+        # fuses multiply-adds in one plant and not the other
+        np.testing.assert_allclose(result["p_0a"], knee["p_flexor"], rtol=1e-9)
+        np.testing.assert_allclose(result["p_0b"], knee["p_extensor"], rtol=1e-9)
         assert np.all(result["q_hip"] == 0.0) and np.all(result["q_ankle"] == 0.0)
         drawn = air_use(knee)  # the air drawn from the supply, by the knee's rule
         np.testing.assert_allclose(result.air_drawn()[:2], [drawn.flexor_kg, drawn.extensor_kg],
@@ -122,8 +124,10 @@ def test_a_pair_on_two_3_3_valves_is_the_knees_3_3_pair():
         result = simulate(plant, JointPIDParams(hip=gains, knee=gains, ankle=gains),
                           references, duration=scenario.simulation.duration_s)
         assert np.degrees(np.max(np.abs(result["q_knee"] - knee["theta"]))) < 1e-9, name
-        np.testing.assert_allclose(result["p_0b"], knee["p_extensor"], rtol=1e-12)
-        np.testing.assert_allclose(result.commands[:, :2], knee.commands[:, :2], atol=1e-12)
+        # two plants written apart, compiled apart: a CPU that fuses multiply-adds in one and
+        # not the other moves the last bits, so 1e-9 relative (about 4.5e6 ulp), not exact
+        np.testing.assert_allclose(result["p_0b"], knee["p_extensor"], rtol=1e-9)
+        np.testing.assert_allclose(result.commands[:, :2], knee.commands[:, :2], atol=1e-9)
         assert np.ptp(knee.commands[:, 1]) > 0.1  # the second valve does move
         # the air each muscle draws from the supply: the knee's rule, on the leg's states
         drawn = air_use(knee)

@@ -45,7 +45,9 @@ def test_played_back_commands_give_back_the_closed_loop_run(short):
     np.testing.assert_allclose(env.state, run.states[0], rtol=0, atol=0)
     for k in range(run.time.size - 1):
         observation, reward, terminated, truncated, info = env.step(run.commands[k, :n])
-        np.testing.assert_allclose(env.state, run.states[k + 1], rtol=1e-12, atol=1e-12)
+        # one plant, two kernels (the table controller's, the model-based one's): each may
+        # fuse multiply-adds differently on another CPU, so 1e-9 relative (about 4.5e6 ulp)
+        np.testing.assert_allclose(env.state, run.states[k + 1], rtol=1e-9, atol=1e-12)
         assert not terminated
     assert truncated
     # the reward is minus the mean square error of the joints [deg^2] at the step's end
