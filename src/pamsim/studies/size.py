@@ -630,12 +630,14 @@ def sized_sources(result: SizeResult) -> dict[str, str]:
         if name not in ("rest_length_m", "viscous_friction_Ns", "coulomb_friction_N",
                         "friction_rate_width_per_s"):
             sources[f"plant.muscle.{name}"] = f"the {c.muscle.name} muscle: {c.muscle.source}"
+    share = 100 * result.valve["demanded_opening_with_given_valve"]
     for key in ("max_area_mm2", "sonic_conductance_dm3_s_bar"):
         if key in result.valve:
             sources[f"plant.valve.{key}"] = (
-                f"{what}: the demanded flow takes at most {100 * VALVE_SHARE:g} % of the "
-                f"opening (it took {100 * result.valve['demanded_opening_with_given_valve']:.0f}"
-                f" % of the given valve's)")
+                f"kept by pamsim size: the motion's flow takes {share:.0f} % of its opening "
+                f"(at most {100 * VALVE_SHARE:g} % is allowed)" if result.valve["valve_scale"] == 1.0
+                else f"{what}: the demanded flow takes at most {100 * VALVE_SHARE:g} % of the "
+                f"opening (it took {share:.0f} % of the given valve's)")
     return sources
 
 
