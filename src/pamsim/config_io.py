@@ -256,7 +256,9 @@ def model_classes(annotation) -> list:
 
 def _annotation_below(annotation, parts: list):
     """A field's annotation as the next location part sees it: for a table of models by
-    name (``dict[str, Model]``), the part after the name (which is taken from ``parts``)."""
+    name (``dict[str, Model]``), the part after the name, and for an array of them
+    (``tuple[Model, ...]``, a TOML array of tables), the part after the index (the name or
+    index is taken from ``parts``)."""
     stripped = annotation
     if typing.get_origin(stripped) is typing.Annotated:
         stripped = typing.get_args(stripped)[0]
@@ -264,6 +266,10 @@ def _annotation_below(annotation, parts: list):
         args = typing.get_args(stripped)
         if len(args) == 2 and model_classes(args[1]) and parts:
             return args[1], parts.pop(0)
+    if typing.get_origin(stripped) in (tuple, list) and parts and isinstance(parts[0], int):
+        args = [a for a in typing.get_args(stripped) if a is not Ellipsis]
+        if len(args) == 1 and model_classes(args[0]):
+            return args[0], parts.pop(0)
     return annotation, None
 
 

@@ -15,11 +15,13 @@ def add_app_parser(subparsers) -> None:
     """Register the ``app`` subcommand on ``subparsers`` (from ``add_subparsers``)."""
     parser = subparsers.add_parser(
         "app", help="interactive page: change the plant, the gains and the reference, see the "
-                    "knee respond",
+                    "knee (or the leg) respond",
         description="Serve a page on this computer where every change of the reference, the "
                     "plant or the controller re-runs the simulation and redraws angle, error, "
                     "pressures, valve command and forces, with the Table II metrics and the "
-                    "air used. Needs the app extra: " + INSTALL_HINT)
+                    "air used; for a plant scenario (the leg), each joint against its "
+                    "reference and the leg's stick figure, animated on demand. Needs the app "
+                    "extra: " + INSTALL_HINT)
     parser.add_argument("scenario", nargs="?", metavar="SCENARIO",
                         help="scenario file (TOML) the page starts from (default: the paper's "
                              "knee, sine reference)")
@@ -47,7 +49,15 @@ def run_app(args) -> int:
 
         scenario = paper_scenarios()["sine"]
     else:
-        scenario = load_scenario(args.scenario)
+        from pamsim.checks.files import file_kind, refuse_other_kind
+
+        if file_kind(args.scenario) == "plant":  # the leg, or a plant of your own
+            from pamsim.scenarios.plant import load_plant_scenario
+
+            scenario = load_plant_scenario(args.scenario)
+        else:
+            refuse_other_kind(args.scenario, "knee")
+            scenario = load_scenario(args.scenario)
     try:
         serve(scenario, port=args.port, address=args.address)
     except KeyboardInterrupt:

@@ -245,7 +245,113 @@ class ChoiceRow:
         self.page.changed(self.path, value)
 
 
-class Page:
+class Tab:
+    """What the pages of the knee and of a plant scenario share: a tab's runs go to the
+    server's pool one at a time with the newest values (:meth:`_schedule`), widgets set by
+    the server do not count as the user's changes (:meth:`sync`), and files reach the
+    browser through the ``download`` source (:meth:`_download`).
+
+    A page calls :meth:`_start_tab` first, and defines ``session`` (with ``snapshot``),
+    ``_show_outcome(outcome, columns)``, ``_show_problems(lines)`` and ``_show_summary()``;
+    :meth:`_compute` is its evaluation of a scenario dict in a worker thread.
+    """
+
+    def _start_tab(self, doc: Document, runs: RunPool | None):
+        self.doc, self.runs = doc, runs
+        self.syncing = False
+        self._busy = False
+        self._latest = Latest()
+        self._served = doc.session_context is not None
+        self._closed = False
+        doc.on_session_destroyed(self._session_destroyed)
+        self.download = ColumnDataSource(
+            data={"filename": [], "mime": [], "encoding": [], "content": [], "serial": []},
+            name="download")
+        self.download.js_on_change("data", CustomJS(args={"source": self.download},
+                                                    code=DOWNLOAD_JS))
+        self._downloads = 0
+
+    def _compute(self, data: dict):
+        """``(Outcome, columns)`` of scenario dict ``data`` (in a worker thread)."""
+        return compute_run(data)
+
+    @contextmanager
+    def sync(self):
+        """Widgets set from here do not count as the user's changes."""
+        self.syncing = True
+        try:
+            yield
+        finally:
+            self.syncing = False
+
+    def _schedule(self):
+        """Simulate the edited scenario soon, in the server's pool.
+
+        The values wait in :attr:`_latest` for the tab's next run, which takes the newest
+        when it starts; a tab has one run in the pool at most, and changes made meanwhile
+        make one more run after it, with the newest values.
+        """
+        self._latest.put(self.session.snapshot())
+        if not self._busy:
+            self._busy = True
+            self.doc.add_next_tick_callback(self._run_in_worker)
+
+    @without_document_lock
+    async def _run_in_worker(self):
+        if self.runs is None:  # a document without a server's pool: run here
+            computed = self._take_and_compute()
+        else:
+            computed = await asyncio.wrap_future(self.runs.submit(self._take_and_compute))
+        if self._alive():  # a tab closed meanwhile has no document to show it in
+            self.doc.add_next_tick_callback(partial(self._finish_run, computed))
+
+    def _take_and_compute(self):
+        """The run of the newest values (in a worker thread); None if nothing waits."""
+        data = self._latest.take()
+        if data is None or not self._alive():
+            return None
+        return self._compute(data)
+
+    def _finish_run(self, computed):
+        if computed is not None:
+            self._show_outcome(*computed)
+        if self._latest.waiting:
+            self.doc.add_next_tick_callback(self._run_in_worker)
+        else:
+            self._busy = False
+
+    def _alive(self) -> bool:
+        """Whether the tab's session still exists (always, for a document not served)."""
+        return not self._closed and (not self._served or self.doc.session_context is not None)
+
+    def _session_destroyed(self, session_context):
+        self._closed = True
+        self._latest.take()  # what waited will never be shown
+
+    def _evaluate(self):
+        """Simulate the edited scenario here and now, and show it."""
+        self._latest.take()
+        self._show_outcome(*self._compute(self.session.snapshot()))
+
+    def _send(self, filename: str, mime: str, content: str | bytes):
+        self._downloads += 1
+        encoding = "text"
+        if isinstance(content, bytes):
+            content, encoding = base64.b64encode(content).decode("ascii"), "base64"
+        self.download.data = {"filename": [filename], "mime": [mime], "encoding": [encoding],
+                              "content": [content], "serial": [self._downloads]}
+
+    def _download(self, make, mime: str):
+        try:
+            filename, content = make()
+        except ValueError as error:
+            self._show_problems([str(error)])
+            self._show_summary()
+            return
+        self._send(filename, mime, content)
+
+
+class Page(Tab):
     """The document of one tab, bound to its own :class:`Session`.
 
     Parameters
@@ -263,13 +369,8 @@ class Page:
 
     def __init__(self, doc: Document, scenario: Scenario, runs: RunPool | None = None,
                  start: tuple[Outcome, dict | None] | None = None):
-        self.doc, self.session, self.runs = doc, Session(scenario), runs
-        self.syncing = False
-        self._busy = False
-        self._latest = Latest()
-        self._served = doc.session_context is not None
-        self._closed = False
-        doc.on_session_destroyed(self._session_destroyed)
+        self._start_tab(doc, runs)
+        self.session = Session(scenario)
         self._redraw_scheduled = False
         self.rows: dict[str, NumberRow | ChoiceRow] = {}
         self._shown: list[NumberRow | ChoiceRow] = []
@@ -279,12 +380,6 @@ class Page:
         self.sources = {"current": _plot_source("current")}
         self.signals: dict[str, dict | None] = {"current": None, "pinned": None}
         self.window: tuple[float, float] | None = None
-        self.download = ColumnDataSource(
-            data={"filename": [], "mime": [], "encoding": [], "content": [], "serial": []},
-            name="download")
-        self.download.js_on_change("data", CustomJS(args={"source": self.download},
-                                                    code=DOWNLOAD_JS))
-        self._downloads = 0
 
         # status line, warnings and metrics in one box of fixed size, whose texts change in place
         self.summary = SummaryBox("summary", width=560, height=240)
@@ -468,15 +563,6 @@ class Page:
         """Whether the control of scenario field ``path`` is on the page now."""
         return any(r.path == path for r in self._shown)
 
-    @contextmanager
-    def sync(self):
-        """Widgets set from here do not count as the user's changes."""
-        self.syncing = True
-        try:
-            yield
-        finally:
-            self.syncing = False
-
     def changed(self, path: str, value):
         """A control changed: record it and simulate soon (changes coalesce)."""
         try:
@@ -511,55 +597,6 @@ class Page:
         self._schedule()
 
     # runs
-
-    def _schedule(self):
-        """Simulate the edited scenario soon, in the server's pool.
-
-        The values wait in :attr:`_latest` for the tab's next run, which takes the newest
-        when it starts; a tab has one run in the pool at most, and changes made meanwhile
-        make one more run after it, with the newest values.
-        """
-        self._latest.put(self.session.snapshot())
-        if not self._busy:
-            self._busy = True
-            self.doc.add_next_tick_callback(self._run_in_worker)
-
-    @without_document_lock
-    async def _run_in_worker(self):
-        if self.runs is None:  # a document without a server's pool: run here
-            computed = self._take_and_compute()
-        else:
-            computed = await asyncio.wrap_future(self.runs.submit(self._take_and_compute))
-        if self._alive():  # a tab closed meanwhile has no document to show it in
-            self.doc.add_next_tick_callback(partial(self._finish_run, computed))
-
-    def _take_and_compute(self):
-        """The run of the newest values (in a worker thread); None if nothing waits."""
-        data = self._latest.take()
-        if data is None or not self._alive():
-            return None
-        return compute_run(data)
-
-    def _finish_run(self, computed):
-        if computed is not None:
-            self._show_outcome(*computed)
-        if self._latest.waiting:
-            self.doc.add_next_tick_callback(self._run_in_worker)
-        else:
-            self._busy = False
-
-    def _alive(self) -> bool:
-        """Whether the tab's session still exists (always, for a document not served)."""
-        return not self._closed and (not self._served or self.doc.session_context is not None)
-
-    def _session_destroyed(self, session_context):
-        self._closed = True
-        self._latest.take()  # what waited will never be shown
-
-    def _evaluate(self):
-        """Simulate the edited scenario here and now, and show it."""
-        self._latest.take()
-        self._show_outcome(*compute_run(self.session.snapshot()))
 
     def _show_outcome(self, outcome: Outcome, columns: dict | None):
         outcome = self.session.accept(outcome)
@@ -733,23 +770,6 @@ class Page:
         self._pinned_lines(False)
         self._show_summary()
 
-    def _send(self, filename: str, mime: str, content: str | bytes):
-        self._downloads += 1
-        encoding = "text"
-        if isinstance(content, bytes):
-            content, encoding = base64.b64encode(content).decode("ascii"), "base64"
-        self.download.data = {"filename": [filename], "mime": [mime], "encoding": [encoding],
-                              "content": [content], "serial": [self._downloads]}
-
-    def _download(self, make, mime: str):
-        try:
-            filename, content = make()
-        except ValueError as error:
-            self._show_problems([str(error)])
-            self._show_summary()
-            return
-        self._send(filename, mime, content)
-
     def _download_toml(self):
         self._download(self.session.scenario_toml, "application/toml")
 
@@ -799,7 +819,12 @@ def _set_message(div: Div, lines: list[str]):
         div.visible = bool(lines)
 
 
-def build_document(doc: Document, scenario: Scenario, runs: RunPool | None = None,
-                   start: tuple[Outcome, dict | None] | None = None) -> Page:
-    """Fill ``doc`` (a new tab's document) with the page for ``scenario``; see :class:`Page`."""
+def build_document(doc: Document, scenario, runs: RunPool | None = None,
+                   start: tuple[Outcome, dict | None] | None = None):
+    """Fill ``doc`` (a new tab's document) with the page for ``scenario``: a knee's
+    :class:`Page`, or a plant scenario's :class:`~pamsim.app.plant_page.PlantPage`."""
+    if not isinstance(scenario, Scenario):
+        from pamsim.app.plant_page import PlantPage
+
+        return PlantPage(doc, scenario, runs, start)
     return Page(doc, scenario, runs, start)

@@ -133,8 +133,11 @@ def run_kind(data) -> tuple:
             *sorted(named(plant)))
 
 
-def compute_run(data: dict) -> tuple[Outcome, dict | None]:
-    """A run of scenario dict ``data`` and its plotted signals (in a worker thread).
+def compute_run(data: dict, evaluate=None) -> tuple[Outcome, dict | None]:
+    """A run of scenario dict ``data`` and its plotted signals (in a worker thread):
+    ``evaluate(data) -> (Outcome, columns)``, by default the knee's
+    (:meth:`~pamsim.app.session.Session.compute` and
+    :func:`~pamsim.app.session.plot_columns`).
 
     The first run of a kind (:func:`run_kind`) in this process waits for other first runs,
     so that a kernel is loaded or compiled once; later runs of it go at once. An unexpected
@@ -144,32 +147,37 @@ def compute_run(data: dict) -> tuple[Outcome, dict | None]:
     """
     kind = run_kind(data)
     if kind in _RUN_KINDS:
-        return _compute(data)
+        return _compute(data, evaluate or _knee_run)
     with _FIRST_RUNS:
-        computed = _compute(data)
+        computed = _compute(data, evaluate or _knee_run)
         if computed[0].run is not None:
             _RUN_KINDS.add(kind)
         return computed
 
 
-def _compute(data: dict) -> tuple[Outcome, dict | None]:
+def _knee_run(data: dict) -> tuple[Outcome, dict | None]:
+    outcome = Session.compute(data)
+    return outcome, (plot_columns(outcome.run.result) if outcome.run else None)
+
+
+def _compute(data: dict, evaluate) -> tuple[Outcome, dict | None]:
     try:
-        outcome = Session.compute(data)
-        return outcome, (plot_columns(outcome.run.result) if outcome.run else None)
+        return evaluate(data)
     except Exception as error:  # a defect of pamsim: say so, keep the page alive
         log.exception("pamsim app: evaluation failed")
         return Outcome(None, [f"internal error ({type(error).__name__}): {error}"]), None
 
 
-def start_run(scenario) -> tuple[Outcome, dict | None]:
-    """The run of ``scenario`` every new tab opens with, computed once.
+def start_run(scenario, session_class=Session, evaluate=None) -> tuple[Outcome, dict | None]:
+    """The run of ``scenario`` every new tab opens with, computed once (``session_class``
+    and ``evaluate`` as the page's: the knee's by default).
 
     The first evaluation loads the compiled kernel (from numba's disk cache, or compiles
     it); the second, whose wall time the page shows, is the run every tab is given.
     """
-    data = Session(scenario).snapshot()
-    compute_run(data)
-    outcome, columns = compute_run(data)
+    data = session_class(scenario).snapshot()
+    compute_run(data, evaluate)
+    outcome, columns = compute_run(data, evaluate)
     for values in (columns or {}).values():
         values.flags.writeable = False  # shared by every tab: none of them may change it
     return outcome, columns

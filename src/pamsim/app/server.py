@@ -20,7 +20,7 @@ def free_port(address: str) -> int:
         return probe.getsockname()[1]
 
 
-def warm_up(scenario: Scenario, runs=None):
+def warm_up(scenario, runs=None):
     """Prepare the server before it takes its first tab, and say so in its log.
 
     The scenario's run is made once (:func:`~pamsim.app.runs.start_run`): that loads its
@@ -40,11 +40,17 @@ def warm_up(scenario: Scenario, runs=None):
     from pamsim.app.runs import start_run
 
     started = time.perf_counter()
-    start = start_run(scenario)
+    if isinstance(scenario, Scenario):
+        start, plant = start_run(scenario), "the knee"
+    else:  # a plant scenario: the leg, or a plant of your own
+        from pamsim.app.plant_session import PlantSession, evaluate
+
+        start = start_run(scenario, PlantSession, evaluate)
+        plant = f"the {scenario.spec.kind} plant"
     build_document(Document(), scenario, start=start)
     outcome = start[0]
     if outcome.run is not None:
-        what = (f"the compiled kernel of the knee, {scenario.controller.kind} controller and "
+        what = (f"the compiled kernel of {plant}, {scenario.controller.kind} controller and "
                 f"{scenario.simulation.method} is loaded and the scenario run once, for every "
                 "tab")
     else:
@@ -55,7 +61,7 @@ def warm_up(scenario: Scenario, runs=None):
     return start
 
 
-def serve(scenario: Scenario, port: int = 5006, address: str = "127.0.0.1") -> None:
+def serve(scenario, port: int = 5006, address: str = "127.0.0.1") -> None:
     """Serve the page for ``scenario`` at ``http://address:port/`` until interrupted.
 
     Every tab's simulations run on one pool of worker threads
@@ -65,8 +71,8 @@ def serve(scenario: Scenario, port: int = 5006, address: str = "127.0.0.1") -> N
 
     Parameters
     ----------
-    scenario : Scenario
-        Where every new tab starts.
+    scenario : Scenario or PlantScenario
+        Where every new tab starts (a knee's scenario, or a plant scenario's: the leg's).
     port : int
         TCP port; 0 for a free one.
     address : str

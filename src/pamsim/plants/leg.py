@@ -705,6 +705,41 @@ def joint_positions(p: np.ndarray, q: np.ndarray) -> np.ndarray:
     return points
 
 
+def pose_points(p: np.ndarray, states: np.ndarray) -> np.ndarray:
+    """Hip, knee, ankle and toe [m] in each state of ``states`` (shape (n, N_STATES)):
+    shape (n, 4, 2), as :func:`joint_positions` (the plant protocol's optional stick-figure
+    hook, which the page animates)."""
+    return joint_positions(p, np.asarray(states)[:, Q:Q + 3])
+
+
+#: What the page (``pamsim app``) offers of the leg, dotted below ``[plant]`` (``*``: each
+#: pair): the body, the supply, each joint's switch to lock it and its viscous friction, each
+#: pair's valve size and its muscles' rest lengths.
+PAGE_FIELDS = ("body_mass_kg", "height_m", "pneumatics.supply_pressure_bar_abs",
+               *(f"{j}.{name}" for j in JOINTS for name in ("locked", "viscous_Nms")),
+               "pairs.*.valve.max_area_mm2", "pairs.*.a.muscle.rest_length_m",
+               "pairs.*.b.muscle.rest_length_m")
+
+
+def signal_labels(params: LegParams) -> dict:
+    """Legend labels by signal name: the pairs' names for their muscles' pressures and
+    forces (``p_0a``: ``hip a``) and their valves' commands (``hip``, or ``hip a`` and
+    ``hip b`` on 3/3 valves), the joints' for their coordinates."""
+    labels = {f"q_{j}": j for j in JOINTS}
+    command = 0
+    for k, pair in enumerate(params.pairs):
+        for side in "ab":
+            labels[f"p_{k}{side}"] = labels[f"force_{k}{side}"] = f"{pair.name} {side}"
+        if pair.valve.layout == "3/3-pair":
+            labels[f"command_{command}"] = f"{pair.name} a"
+            labels[f"command_{command + 1}"] = f"{pair.name} b"
+            command += 2
+        else:
+            labels[f"command_{command}"] = pair.name
+            command += 1
+    return labels
+
+
 def drawing(shape=None):
     """The leg's frames for a Gymnasium environment's ``render_mode="rgb_array"``
     (:class:`pamsim.envs.render.LegDrawing`): the plant protocol's optional drawing hook."""

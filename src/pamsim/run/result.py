@@ -240,19 +240,18 @@ class SimulationResult:
         """Write the signals to CSV (SI, unit in each column name, nine significant digits,
         an empty cell for a missing value, as :meth:`to_pandas` then ``to_csv`` writes
         them), atomically."""
+        text = self.csv_text()
+        return atomic_write(path, lambda tmp: tmp.write_text(text, encoding="utf-8"))
+
+    def csv_text(self) -> str:
+        """The text :meth:`to_csv` writes."""
         units = signal_units(self.spec)
         header = ",".join(column_name(n, units[n]) for n in self.names)
         data = np.column_stack([self[n] for n in self.names])
-
-        def write(tmp: Path) -> None:
-            buffer = io.StringIO()
-            np.savetxt(buffer, data, fmt="%.9g", delimiter=",", header=header, comments="")
-            text = buffer.getvalue()
-            if np.isnan(data).any():
-                text = _NAN_CELL.sub(r"\1", text)
-            tmp.write_text(text, encoding="utf-8")
-
-        return atomic_write(path, write)
+        buffer = io.StringIO()
+        np.savetxt(buffer, data, fmt="%.9g", delimiter=",", header=header, comments="")
+        text = buffer.getvalue()
+        return _NAN_CELL.sub(r"\1", text) if np.isnan(data).any() else text
 
     def plot(self, title: str | None = None):
         """Figure: angle and reference [deg], pressures [bar], valve command (for another
