@@ -33,7 +33,7 @@ import math
 import numpy as np
 from bokeh.document import Document
 from bokeh.events import RangesUpdate
-from bokeh.layouts import column, gridplot, row
+from bokeh.layouts import column, row
 from bokeh.models import (
     Button,
     ColumnDataSource,
@@ -160,7 +160,7 @@ class PlantPage(Tab):
         self.controls = GridBox(width=CONTROLS_WIDTH, spacing=(2, 5))
         self._show_controls()
 
-        self.summary = Div(text="", width=560, name="summary")
+        self.summary = Div(text="", width=420, name="summary")
         buttons = []
         for name, label, handler in (
                 ("download_toml", "Scenario (TOML)", self._download_toml),
@@ -191,9 +191,9 @@ class PlantPage(Tab):
         header = Div(text=f"<h2 style='margin:4px 0'>pamsim: {html.escape(spec.description)}"
                           f"</h2><div style='color:#444'>{about}. Every change re-runs the "
                           "simulation on this computer.</div>", sizing_mode="stretch_width")
-        top = row(self.summary, column(*buttons))
-        results = column(*([top, figure_view] if figure_view is not None else [top]), plots,
-                         sizing_mode="stretch_width")
+        left = column(self.summary, row(*buttons))
+        top = row(left, figure_view) if figure_view is not None else left
+        results = column(top, plots, sizing_mode="stretch_width")
         if start is not None:
             self._show_outcome(*start)
         else:
@@ -411,9 +411,10 @@ class PlantPage(Tab):
             fig = figure(height=165, sizing_mode="stretch_width", x_range=self.x_range,
                          tools="xpan,xwheel_zoom,box_zoom,reset", toolbar_location="right",
                          y_axis_label=ylabel, title=None)
-            for j, (name, label) in enumerate(lines):
-                colour = REFERENCE_COLOUR if name.startswith("reference_") else COLOURS[
-                    j % len(COLOURS)]
+            drawn = [name for name, _ in lines if not name.startswith("reference_")]
+            for name, label in lines:
+                colour = (REFERENCE_COLOUR if name.startswith("reference_")
+                          else COLOURS[drawn.index(name) % len(COLOURS)])
                 fig.line("time_s", name, source=self.source, line_color=colour,
                          line_width=LINE_WIDTH, legend_label=label, name=f"line:{name}")
             fig.legend.location = "top_right"
@@ -427,8 +428,9 @@ class PlantPage(Tab):
             self.spans.append(span)
             figures.append(fig)
         figures[-1].xaxis.axis_label = "time [s]"
-        return gridplot([[f] for f in figures], sizing_mode="stretch_width",
-                        toolbar_location="right", merge_tools=True)
+        # a column of plots, not a gridplot: beside another plot (the stick figure) Bokeh
+        # lays a stretching gridplot out at no width
+        return column(*figures, sizing_mode="stretch_width")
 
     def _pose_view(self, columns):
         """The stick figure, its time slider and Play button (None: the plant draws none)."""
@@ -440,7 +442,7 @@ class PlantPage(Tab):
         self.pose = ColumnDataSource(data={"x": [], "y": [], "rx": [], "ry": []}, name="pose",
                                      syncable=False)
         x0, x1, y0, y1 = figure_extent(_frame_arrays(frames)) if frames else (-1, 1, -1, 1)
-        view = figure(width=330, height=330, match_aspect=True, title="pose (reference faint)",
+        view = figure(width=290, height=290, match_aspect=True, title="pose (reference faint)",
                       x_range=Range1d(x0, x1), y_range=Range1d(y0, y1), tools="",
                       toolbar_location=None, x_axis_label="x [m]", y_axis_label="y [m]")
         self.pose_ranges = (view.x_range, view.y_range)
@@ -452,7 +454,7 @@ class PlantPage(Tab):
         end = float(frames["t"][-1]) if frames else 1.0
         step = float(frames["t"][1] - frames["t"][0]) if frames and len(frames["t"]) > 1 else 0.04
         self.pose_time = Slider(start=0.0, end=end, value=0.0, step=step, title="time [s]",
-                                width=300, name="pose_time", syncable=False)
+                                width=190, name="pose_time", syncable=False)
         self.play = Button(label="Play", width=90, name="play")
         args = {"frames": self.frames, "pose": self.pose, "slider": self.pose_time,
                 "spans": self.spans}
@@ -462,8 +464,8 @@ class PlantPage(Tab):
         self.play.js_on_click(CustomJS(args={"button": self.play, "slider": self.pose_time,
                                              "frames": self.frames}, code=PLAY_JS))
         self._show_pose_at(0)
-        return row(view, column(Div(text="<b>stick figure</b>: drag the time or press Play"),
-                                self.pose_time, self.play))
+        return row(view, column(Div(text="<b>stick figure</b>: drag the time or press Play",
+                                    width=190), self.pose_time, self.play))
 
     def _show_frames(self, columns):
         """A new run's poses: the frames, the slider's span, the figure's extent."""

@@ -44,8 +44,9 @@ from pamsim.units import BAR
 #: whose reference the started scenario gives as a table: the page never takes a file name).
 SHAPES = {"constant": ConstantShape, "square": SquareShape, "triangle": TriangleShape,
           "sine": SineShape, "gait": GaitShape, "table": TableShape}
-#: Fields of a shape never shown as controls: the shape itself, data files and their columns.
-SHAPE_HIDDEN = ("kind", "file", "column")
+#: Fields of a shape never shown as controls: the shape itself, data files, their columns and
+#: the sign a column is read with (a file's convention, not a value to slide).
+SHAPE_HIDDEN = ("kind", "file", "column", "sign")
 #: Frames per second of the stick figure's animation.
 POSE_FPS = 25.0
 #: Sections of a plant scenario the page changes.
