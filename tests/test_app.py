@@ -280,6 +280,12 @@ def test_session_never_takes_a_file_name_or_an_unknown_field():
     assert Session(paper_scenarios()["gait"]).data["reference"]["kind"] == "gait"
 
 
+def _numeric(prop: dict) -> bool:
+    """Whether a JSON-schema property is a number (or a number or null)."""
+    kinds = {prop.get("type")} | {p.get("type") for p in prop.get("anyOf", [])}
+    return bool(kinds & {"number", "integer"}) and not kinds & {"string", "object", "boolean"}
+
+
 def test_every_controller_of_the_engine_is_offered_with_all_its_gains():
     """The chooser lists every kind a knee scenario can name (not the leg's joint PID); each
     shows every numeric field."""
@@ -300,7 +306,8 @@ def test_every_controller_of_the_engine_is_offered_with_all_its_gains():
                     if inner not in CONTROLLER_HIDDEN and "const" not in inner_prop \
                             and "enum" not in inner_prop:
                         expected.add(f"controller.{name}.{inner}")
-            elif name not in CONTROLLER_HIDDEN and "enum" not in prop and "const" not in prop:
+            elif name not in CONTROLLER_HIDDEN and "enum" not in prop and "const" not in prop \
+                    and _numeric(prop):  # a number, not a text (a policy's import path)
                 expected.add(f"controller.{name}")
         assert shown == expected, kind
         # what `pamsim tune` searches is among them (adaptive names its sliding gains bare)

@@ -210,7 +210,7 @@ def test_compare_flags_the_oscillation_run_flags(study):
     assert verdicts == {("hot", "steps"): True, ("soft", "steps"): False, ("hot", "far"): False,
                         ("soft", "far"): False}  # beyond reach the valve saturates: no cycle
     text = (study["out"] / "compare.csv").read_text()
-    assert text.splitlines()[0].endswith("oscillating,ripple_hz,ripple_deg,failed")
+    assert text.splitlines()[0].endswith("oscillating,ripple_hz,ripple_deg,realtime_factor,failed")
     # one file format with the leg's: every knee row names its coordinate
     assert text.splitlines()[0].startswith("controller,reference,disturbance,coordinate,")
     assert {line.split(",")[3] for line in text.splitlines()[1:]} == {"knee"}

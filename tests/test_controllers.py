@@ -28,7 +28,9 @@ def _run(controller, plant=None, reference=None, **kw):
 def test_every_controller_module_follows_the_protocol():
     for kind, module in CONTROLLERS.items():
         assert module.KIND == kind
-        for name in ("update", "pack", "initial_state", "TUNABLE"):
+        # a compiled update, or (a Python policy, run by a loop in Python) a policy per run
+        runs = "make_policy" if getattr(module, "PYTHON_LOOP", False) else "update"
+        for name in (runs, "pack", "initial_state", "TUNABLE"):
             assert hasattr(module, name), f"{kind} lacks {name}"
     for kind, module in controllers_for("knee").items():
         params = module.PARAMS()
@@ -173,7 +175,8 @@ def _high_frequency_share(command, fs=1000.0, above_hz=5.0):
     return math.sqrt(spectrum[frequency > above_hz].sum() / spectrum.sum())
 
 
-@pytest.mark.parametrize("kind", [k for k in controllers_for("knee") if k != "pid"])
+# the Python policy's default is the PID itself, through the Python loop
+@pytest.mark.parametrize("kind", [k for k in controllers_for("knee") if k not in ("pid", "python")])
 def test_no_new_controller_inherits_the_pid_ripple(kind):
     """The default PID's lightly damped mode shows as command energy above 5 Hz on the sine."""
     plant = PAIR if kind == "stiffness" else KneeParams()

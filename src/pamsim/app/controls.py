@@ -175,9 +175,16 @@ def numeric_fields(model: type[BaseModel], hidden=CONTROLLER_HIDDEN, prefix: str
         annotation = info.annotation
         if isinstance(annotation, type) and issubclass(annotation, Params):
             names += numeric_fields(annotation, hidden, f"{prefix}{name}.")
-        elif choices(model, name) is None and annotation is not bool:
+        elif choices(model, name) is None and _is_number(annotation):
             names.append(f"{prefix}{name}")
     return tuple(names)
+
+
+def _is_number(annotation) -> bool:
+    """Whether a field holds a number (``float``, ``int``, or either or None), not a bool,
+    a text or a table."""
+    kinds = set(get_args(annotation) or (annotation,)) - {type(None)}
+    return bool(kinds) and kinds <= {float, int}
 
 
 def _controller_label(kind: str, params: type[BaseModel]) -> str:

@@ -146,7 +146,7 @@ def plant_fields(plant: BaseModel, module) -> tuple[str, ...]:
 
 
 def _is_number_or_switch(annotation) -> bool:
-    kinds = {annotation, *typing.get_args(annotation)} - {type(None)}
+    kinds = set(typing.get_args(annotation) or (annotation,)) - {type(None)}
     return bool(kinds) and kinds <= {float, int, bool}
 
 

@@ -15,6 +15,10 @@ A controller module declares
   packed plant vector, which may differ from the true plant's) and the command
   array it writes (two entries: one per valve; a 5/3 valve reads the first).
 
+A controller whose loop runs in Python (``PYTHON_LOOP``: :mod:`pamsim.controllers.python_policy`,
+any callable of yours) has ``make_policy(params)`` instead of ``update``: the callable
+called at every control instant.
+
 :data:`CONTROLLERS` maps each kind to its module.
 """
 from typing import Annotated, Union
@@ -28,6 +32,7 @@ from pamsim.controllers import (
                                 leg_feedforward,
                                 leg_stiffness,
                                 pid,
+                                python_policy,
                                 sliding_mode,
                                 stiffness,
                                 table,
@@ -38,9 +43,12 @@ from pamsim.controllers.pid import PID, pid_update
 #: Controller modules by kind.
 CONTROLLERS = {m.KIND: m for m in (pid, velocity_ff, feedforward, sliding_mode, adaptive,
                                     stiffness, table, joint_pid, leg_feedforward,
-                                    leg_stiffness)}
+                                    leg_stiffness, python_policy)}
 #: Controllers a scenario can name (the table is the open loop's).
 SCENARIO_CONTROLLERS = {kind: m for kind, m in CONTROLLERS.items() if kind != table.KIND}
+#: Controllers whose loop is compiled (a Python policy's runs in Python, one call a period).
+COMPILED_CONTROLLERS = {kind: m for kind, m in CONTROLLERS.items()
+                        if not getattr(m, "PYTHON_LOOP", False)}
 
 
 

@@ -47,7 +47,10 @@ class BatchResult:
     commands : ndarray or None
         The commands applied (n, m + 1, 2), if trajectories were asked for.
     wall_time_s : float
-        Time spent in the compiled kernel.
+        Time spent in the compiled kernel (in the loop, for a Python policy's runs).
+    run_seconds : ndarray or None
+        Each run's share of that time on one thread [s]: the wall time times the threads
+        over the runs (a Python policy's runs, one after the other: each run's own).
     """
 
     metrics: np.ndarray
@@ -58,6 +61,7 @@ class BatchResult:
     wall_time_s: float
     threads: int
     commands: np.ndarray | None = None
+    run_seconds: np.ndarray | None = None
 
     def to_pandas(self):
         """One row per run: the metrics and a ``failed`` flag."""
@@ -157,6 +161,8 @@ def simulate_batch(plants, controllers, references, *, duration: float = DEFAULT
     if len({run.plant for run in runs}) != 1:
         raise ValueError("all plants of a batch must be of one kind")
     spec = plant_module(first.plant).SPEC
+    if first.policy is not None:  # a Python policy: its runs one after the other
+        return _policy_batch(runs, tableau, spec, trajectories)
     laws = {run.rhs for run in runs}
     m = first.times.size - 1
     x0 = np.stack([r.x0 for r in runs])
@@ -208,7 +214,47 @@ def simulate_batch(plants, controllers, references, *, duration: float = DEFAULT
                 f"{spec.failures[int(codes[i])]}" for i in np.flatnonzero(failed)]
     return BatchResult(metrics, failed, messages, first.times,
                        keep_states if trajectories else None, wall, used,
-                       keep_commands if trajectories else None)
+                       keep_commands if trajectories else None,
+                       np.full(n, wall * used / n))
+
+
+def _policy_batch(runs, tableau, spec, trajectories: bool) -> BatchResult:
+    """The runs of a Python policy (:func:`pamsim.run.policy.run_policy`), one after the
+    other, as a batch's result; a numerical failure fails its run, an error of the policy
+    (what it returned, or raised) the batch, as a compiled controller's error would."""
+    from pamsim.controllers.python_policy import make_policy
+    from pamsim.run.policy import run_policy
+    from pamsim.run.simulation import SimulationError
+
+    n, first = len(runs), runs[0]
+    m = first.times.size - 1
+    keep_states = np.full((n, m + 1, spec.n_states) if trajectories else (1, 1, spec.n_states),
+                          np.nan)
+    keep_commands = np.full((n, m + 1, spec.n_commands) if trajectories
+                            else (1, 1, spec.n_commands), np.nan)
+    metrics = np.full((n, 3), np.nan)
+    failed = np.zeros(n, dtype=bool)
+    messages, seconds = [], np.zeros(n)
+    started = _time.perf_counter()
+    for i, run in enumerate(runs):
+        try:
+            result = run_policy(run, make_policy(run.policy), tableau)
+        except SimulationError as error:
+            failed[i] = True
+            messages.append(f"run {i}: {error}")
+            continue
+        except ValueError as error:
+            raise ValueError(f"run {i}: {error}") from None
+        seconds[i] = result.stats["wall_time_s"]
+        m_i = result.metrics()
+        values = ((m_i.rmse_deg, m_i.mae_deg, m_i.nrmse_pct) if hasattr(m_i, "rmse_deg")
+                  else (m_i.rmse, m_i.max_abs_error, m_i.nrmse_pct))
+        metrics[i] = [np.nan if v is None else v for v in values]
+        if trajectories:
+            keep_states[i], keep_commands[i] = result.states, result.commands
+    return BatchResult(metrics, failed, messages, first.times,
+                       keep_states if trajectories else None, _time.perf_counter() - started,
+                       1, keep_commands if trajectories else None, seconds)
 
 
 __all__ = ["BatchResult", "METRIC_NAMES", "simulate_batch", "default_threads"]

@@ -192,6 +192,9 @@ class PreparedRun:
     delay: int
     pressure_margin: float
     plant: str = "knee"
+    #: A Python policy's parameter set (``kind = "python"``): run by
+    #: :func:`pamsim.run.policy.run_policy`, not the compiled loop; None otherwise.
+    policy: object = None
 
     @property
     def rhs(self) -> str:
@@ -337,7 +340,8 @@ def prepare_closed_loop(plant: KneeParams, controller, reference, *, duration: f
     return PreparedRun(x0, p, model_p, times, steps, dts, rows, module.pack(controller, model_p),
                        module.initial_state(controller, rows[0], measurement, model_p),
                        _short(module.__name__, "pamsim.controllers"), slots, values, noise,
-                       quantum, int(delay), float(pressure_margin))
+                       quantum, int(delay), float(pressure_margin),
+                       policy=_policy_of(module, controller))
 
 
 def _prepare_other_plant(plant_mod, plant, controller, reference, *, duration, time_step, start,
@@ -380,7 +384,13 @@ def _prepare_other_plant(plant_mod, plant, controller, reference, *, duration, t
                        module.initial_state(controller, rows[0], measurement, model_p),
                        _short(module.__name__, "pamsim.controllers"), slots, values, noise,
                        quantum, delay, float(pressure_margin),
-                       _short(plant_mod.__name__, "pamsim.plants"))
+                       _short(plant_mod.__name__, "pamsim.plants"),
+                       policy=_policy_of(module, controller))
+
+
+def _policy_of(module, controller):
+    """``controller`` when its module's loop runs in Python (a policy), else None."""
+    return controller if getattr(module, "PYTHON_LOOP", False) else None
 
 
 def start_values(spec, rows: np.ndarray, start=None):
@@ -412,6 +422,18 @@ def run_prepared(run: PreparedRun, method: str | ButcherTableau = "rk4", *,
                  atol=None, ivp_method: str = "RK45", closed_loop: bool = True) -> SimulationResult:
     """Integrate a :class:`PreparedRun` on the compiled loop or the ``solve_ivp`` oracle."""
     m = run.times.size - 1
+    if run.policy is not None:  # a Python policy: the loop the environments step
+        if engine != "compiled":
+            raise ValueError("a Python policy (controller kind 'python') runs on the "
+                             f"compiled plant only; engine {engine!r} is not available to it")
+        from pamsim.controllers.python_policy import make_policy
+        from pamsim.run.policy import run_policy
+
+        result = run_policy(run, make_policy(run.policy), resolve_method(method))
+        if not closed_loop:
+            return SimulationResult(result.time, result.states, result.commands, None,
+                                    result.params, result.engine, result.stats, result.spec)
+        return result
     started = _time.perf_counter()
     gains, controller_state = run.gains, run.controller_state.copy()
     plant = plant_module(run.plant)

@@ -474,6 +474,12 @@ def dump_scenario(scenario: Scenario, sources: dict[str, str] | None = None) -> 
         kind = {"kind": resolved["kind"]} if "kind" in resolved else None  # a path, as written
         lines += toml_section(section, model, kind, derived=_split(derived, section),
                               sources=_split(sources, section))
+    controller = scenario.controller
+    for name, info in type(controller).model_fields.items():  # tables of values: options
+        table = getattr(controller, name)
+        if isinstance(table, dict) and table:
+            lines.append(f"\n[controller.{name}]  # {info.description or name}")
+            lines += [f"{json.dumps(key)} = {toml_value(value)}" for key, value in table.items()]
     for name in ("scale", "values"):
         table = getattr(scenario.model, name)
         if table:

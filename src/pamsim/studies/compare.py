@@ -84,7 +84,7 @@ from pamsim.units import normal_litres
 COORDINATE = "knee"
 COLUMNS = ("controller", "reference", "disturbance", "coordinate", "rmse_deg", "mae_deg", "nrmse_pct",
            "overshoot_deg", "settling_s", "valve_saturation_pct", "air_use_NL",
-           "command_rms_rate", "oscillating", "ripple_hz", "ripple_deg")
+           "command_rms_rate", "oscillating", "ripple_hz", "ripple_deg", "realtime_factor")
 #: Most samples of one angle trace kept for ``compare_traces.png``.
 TRACE_POINTS = 4000
 #: Most (reference, case) panels of ``compare_traces.png``; the first ones are drawn (every
@@ -314,13 +314,16 @@ def run_compare(runs: list[Run], progress: bool = True) -> list[dict]:
         scenarios = [runs[i].scenario for i in indices]
         first = scenarios[0].simulation
         try:
-            batch = simulate_batch(
-                [s.plant for s in scenarios], [s.controller for s in scenarios],
-                [s.reference for s in scenarios], start=[s.start for s in scenarios],
-                duration=first.duration_s, time_step=first.time_step_s, method=first.method,
-                pressure_margin=first.pressure_margin, trajectories=True,
-                models=[s.controller_model() for s in scenarios],
-                disturbances=[s.active_disturbances() for s in scenarios])
+            for duration in (scenarios[0].controller.sample_period, first.duration_s):
+                # one period first: the kernel is loaded (or compiled) before the batch is
+                # timed, so that its real-time factor is the runs' alone
+                batch = simulate_batch(
+                    [s.plant for s in scenarios], [s.controller for s in scenarios],
+                    [s.reference for s in scenarios], start=[s.start for s in scenarios],
+                    duration=duration, time_step=first.time_step_s, method=first.method,
+                    pressure_margin=first.pressure_margin, trajectories=True,
+                    models=[s.controller_model() for s in scenarios],
+                    disturbances=[s.active_disturbances() for s in scenarios])
         except Exception as error:  # any: the group's rows say why, the others still run
             for j, i in enumerate(indices):
                 rows[i] = _failed_row(runs[i], _group_failure(error, runs, indices, j))
@@ -406,8 +409,18 @@ def metrics_row(run: Run, batch, j: int, trace: bool = False) -> dict:
             "oscillating": verdict.oscillating if verdict.judged else None,
             "ripple_hz": (verdict.frequency_hz if verdict.oscillating else math.nan),
             "ripple_deg": (verdict.ripple_deg if verdict.oscillating else math.nan),
+            "realtime_factor": realtime_factor(batch, j),
             "failed": "",
             "trace": (time[::stride], np.degrees(states[::stride, 0])) if trace else None}
+
+
+def realtime_factor(batch, j: int) -> float:
+    """Seconds simulated per second of one thread for run ``j`` of ``batch``: its share of
+    the batch's wall time on one thread (:attr:`~pamsim.run.batch.BatchResult.run_seconds`);
+    a Python policy's, its own run's. Above 1: faster than real time."""
+    seconds = None if batch.run_seconds is None else float(batch.run_seconds[j])
+    duration = float(batch.time[-1] - batch.time[0])
+    return duration / seconds if seconds and seconds > 0.0 else math.nan
 
 
 def compare_csv(rows: list[dict]) -> str:

@@ -42,9 +42,11 @@ from pamsim.config_io import ConfigError
 from pamsim.metrics import command_rms_rate, saturation_share
 from pamsim.scenarios import resolve_relative
 from pamsim.scenarios.plant import PlantScenario, dump_plant_scenario, validate_plant_scenario
+from pamsim.studies.compare import realtime_factor
 
 COLUMNS = ("controller", "reference", "disturbance", "coordinate", "rmse", "max_abs_error",
-           "unit", "nrmse_pct", "valve_saturation_pct", "air_use_NL", "command_rms_rate")
+           "unit", "nrmse_pct", "valve_saturation_pct", "air_use_NL", "command_rms_rate",
+           "realtime_factor")
 CASE_KEYS = ("plant", "start", "simulation")
 #: Most samples of one trace kept for ``compare_traces.png``; most (reference, case) rows.
 TRACE_POINTS, MAX_TRACE_ROWS = 4000, 6
@@ -146,12 +148,14 @@ def run_plant_compare(runs: list[PlantRun], progress: bool = True) -> list[dict]
         scenarios = [runs[i].scenario for i in indices]
         first = scenarios[0].simulation
         try:
-            batch = simulate_batch(
-                [s.plant for s in scenarios], [s.controller for s in scenarios],
-                [s.references() for s in scenarios],
-                start=[s.start_values() for s in scenarios], duration=first.duration_s,
-                time_step=first.time_step_s, method=first.method,
-                pressure_margin=first.pressure_margin, trajectories=True)
+            for duration in (scenarios[0].controller.sample_period, first.duration_s):
+                # one period first: the kernel is loaded before the batch is timed
+                batch = simulate_batch(
+                    [s.plant for s in scenarios], [s.controller for s in scenarios],
+                    [s.references() for s in scenarios],
+                    start=[s.start_values() for s in scenarios], duration=duration,
+                    time_step=first.time_step_s, method=first.method,
+                    pressure_margin=first.pressure_margin, trajectories=True)
         except Exception as error:  # the group's rows say why, the others still run
             for i in indices:
                 rows[i] = [_row(runs[i], "all", failed=str(error) or type(error).__name__)]
@@ -169,7 +173,8 @@ def run_plant_compare(runs: list[PlantRun], progress: bool = True) -> list[dict]
             reference = run.scenario.references().rows(batch.time)
             extra = {"valve_saturation_pct": saturation_share(used),
                      "air_use_NL": _air_use(run.scenario, states, commands),
-                     "command_rms_rate": command_rms_rate(batch.time, used)}
+                     "command_rms_rate": command_rms_rate(batch.time, used),
+                     "realtime_factor": realtime_factor(batch, j)}
             per = []
             for c, tracked in enumerate(spec.tracked):
                 m = coordinate_metrics(reference[:, tracked.columns[0]],
@@ -196,12 +201,13 @@ def run_plant_compare(runs: list[PlantRun], progress: bool = True) -> list[dict]
 
 def _row(run: PlantRun, coordinate: str, rmse=math.nan, max_abs_error=math.nan, unit="",
          nrmse_pct=None, valve_saturation_pct=math.nan, command_rms_rate=math.nan,
-         air_use_NL=math.nan, failed="") -> dict:
+         air_use_NL=math.nan, realtime_factor=math.nan, failed="") -> dict:
     return {"controller": run.controller, "reference": run.reference, "disturbance": run.case,
             "coordinate": coordinate, "rmse": rmse, "max_abs_error": max_abs_error,
             "unit": unit, "nrmse_pct": math.nan if nrmse_pct is None else nrmse_pct,
             "valve_saturation_pct": valve_saturation_pct, "air_use_NL": air_use_NL,
-            "command_rms_rate": command_rms_rate, "failed": failed}
+            "command_rms_rate": command_rms_rate, "realtime_factor": realtime_factor,
+            "failed": failed}
 
 
 def plant_compare_csv(rows: list[dict]) -> str:
