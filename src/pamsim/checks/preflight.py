@@ -73,13 +73,14 @@ def preflight(scenario, source: str = "<scenario>") -> StartState:
     try:  # what the controller refuses when it is packed (e.g. stiffness on a 5/3 valve)
         from pamsim.controllers import fit_problem
         from pamsim.plants.knee import SPEC, pack
-        from pamsim.run.simulation import controller_module_of
+        from pamsim.run.simulation import controller_module_of, pack_controller
 
         module = controller_module_of(controller)
         problem = fit_problem(module, SPEC)
         if problem is not None:
             raise ValueError(problem)
-        module.pack(controller, pack(scenario.plant))
+        model = scenario.controller_model() or scenario.plant
+        pack_controller(module, controller, pack(model), model)
     except ValueError as error:
         problems.append(f"controller: {error}")
     if problems:

@@ -31,6 +31,7 @@ from pamsim.controllers import (
                                 joint_pid,
                                 leg_feedforward,
                                 leg_stiffness,
+                                lqr,
                                 pid,
                                 python_policy,
                                 sliding_mode,
@@ -43,7 +44,7 @@ from pamsim.controllers.pid import PID, pid_update
 #: Controller modules by kind.
 CONTROLLERS = {m.KIND: m for m in (pid, velocity_ff, feedforward, sliding_mode, adaptive,
                                     stiffness, table, joint_pid, leg_feedforward,
-                                    leg_stiffness, python_policy)}
+                                    leg_stiffness, lqr, python_policy)}
 #: Controllers a scenario can name (the table is the open loop's).
 SCENARIO_CONTROLLERS = {kind: m for kind, m in CONTROLLERS.items() if kind != table.KIND}
 #: Controllers whose loop is compiled (a Python policy's runs in Python, one call a period).

@@ -337,7 +337,9 @@ def prepare_closed_loop(plant: KneeParams, controller, reference, *, duration: f
     steps, dts = once(("steps", n_control, steps_per_control, float(time_step)),
                       lambda: (np.full(n_control, steps_per_control, dtype=np.int64),
                                np.full(n_control, float(time_step))))
-    return PreparedRun(x0, p, model_p, times, steps, dts, rows, module.pack(controller, model_p),
+    return PreparedRun(x0, p, model_p, times, steps, dts, rows,
+                       pack_controller(module, controller, model_p,
+                                       plant if model is None else model),
                        module.initial_state(controller, rows[0], measurement, model_p),
                        _short(module.__name__, "pamsim.controllers"), slots, values, noise,
                        quantum, int(delay), float(pressure_margin),
@@ -386,6 +388,15 @@ def _prepare_other_plant(plant_mod, plant, controller, reference, *, duration, t
                        quantum, delay, float(pressure_margin),
                        _short(plant_mod.__name__, "pamsim.plants"),
                        policy=_policy_of(module, controller))
+
+
+def pack_controller(module, controller, packed_plant, plant_params=None) -> np.ndarray:
+    """The controller's packed gains for the plant it models: ``module.pack(controller,
+    packed_plant)``, and the plant's parameter set too for a controller that designs from it
+    (``PACK_TAKES_PLANT_PARAMS``, as the LQR linearises it)."""
+    if getattr(module, "PACK_TAKES_PLANT_PARAMS", False):
+        return module.pack(controller, packed_plant, plant_params=plant_params)
+    return module.pack(controller, packed_plant)
 
 
 def _policy_of(module, controller):
