@@ -285,6 +285,23 @@ def check_analysis(out: Path) -> None:
         assert report["stable"] == ("unstable" not in row[1])
 
 
+def check_lqr_analysis(out: Path) -> None:
+    """docs/controllers.md: the LQR's seven design points are stable, the least damped pole
+    near 7.7 Hz with a damping ratio above 0.9, the slowest at |z| = 0.9991."""
+    points = json.loads((out / "analysis.json").read_text())["points"]
+    assert len(points) == 7 and all(p["stable"] for p in points)
+    for p in points:
+        assert 7.5 <= p["least_damped"]["frequency_hz"] <= 7.8
+        assert p["least_damped"]["damping_ratio"] > 0.9
+        assert_stated("0.9991", max(z["magnitude"] for z in p["closed_loop_z"]), "LQR slowest")
+
+
+def check_lqr_run(out: Path) -> None:
+    """docs/controllers.md: the LQR tracks the gait at 2.72 % NRMSE."""
+    check_run_metrics(out)
+    assert_stated("2.72", json.loads((out / "metrics.json").read_text())["nrmse_pct"], "LQR gait")
+
+
 def check_run_metrics(out: Path) -> None:
     metrics = json.loads((out / "metrics.json").read_text())
     if "coordinates" in metrics:  # a plant scenario: each coordinate, and their aggregate
@@ -367,6 +384,8 @@ FIGURES = {
     "pamsim fit-static src/pamsim/data/festo_dmsp_10_250_force_map.csv*": check_fit_static_dmsp10,
     "pamsim floor --pressures 0.5 --out floor/": check_floor,
     "pamsim analyse examples/knee_sine.toml --out analysis/": check_analysis,
+    "pamsim analyse examples/knee_gait_lqr.toml --out analyse-lqr/": check_lqr_analysis,
+    "pamsim run examples/knee_gait_lqr.toml --out lqr/": check_lqr_run,
     "pamsim run examples/leg_gait.toml --out leg/": lambda out: check_leg_gait(out, 0),
     "pamsim run examples/leg_gait_pid.toml --out leg-pid/": lambda out: check_leg_gait(out, 1),
     "pamsim size examples/size_knee_70deg.toml --out sized/": check_sizing,

@@ -8,7 +8,9 @@ where there is one, the line or the key:
   than :data:`MAX_FILE_BYTES`);
 - bytes that are not UTF-8 (with the line and column of the first bad byte);
 - TOML syntax errors (with tomllib's line and column);
-- an integer literal longer than Python converts (4300 digits), with its line;
+- an integer literal longer than Python converts (4300 digits), with its line, and any
+  integer outside TOML's 64-bit range, with its key (no field takes one, and a message
+  that printed it would be as long);
 - arrays or inline tables nested deeper than :data:`MAX_DEPTH`, with the line and the
   key (found before parsing, so that the parser never exhausts the stack).
 
@@ -18,6 +20,7 @@ Messages never echo a long value whole: :func:`shown` shortens any value to abou
 """
 from __future__ import annotations
 
+import math
 import re
 import reprlib
 import stat
@@ -212,7 +215,7 @@ def parse_toml(text: str, source: str = "<string>",
     if nested is not None:
         raise error(source, [nested])
     try:
-        return tomllib.loads(text)
+        data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as problem:
         raise error(source, [f"not valid TOML: {problem}"]) from None
     except RecursionError:
@@ -228,6 +231,26 @@ def parse_toml(text: str, source: str = "<string>",
             raise error(source, [f"{where}an integer literal with more than 4300 digits; no "
                                  "field takes such a number"]) from None
         raise error(source, [f"{where}not valid TOML: {shorten(str(problem), 200)}"]) from None
+    wide = list(_wide_integers(data))
+    if wide:  # TOML's integers are 64-bit; a wider one is an error, and no field takes one
+        raise error(source, [f"{key}: an integer of {digits} digits, outside TOML's 64-bit "
+                             "range (-2^63 .. 2^63 - 1); no field takes such a number"
+                             for key, digits in wide])
+    return data
+
+
+def _wide_integers(node, key: str = ""):
+    """``(dotted key, decimal digits)`` of every integer of parsed TOML beyond 64 bits."""
+    if isinstance(node, dict):
+        for name, value in node.items():
+            yield from _wide_integers(value, f"{key}.{name}" if key else str(name))
+    elif isinstance(node, list):
+        for k, value in enumerate(node):
+            yield from _wide_integers(value, f"{key}[{k}]")
+    elif isinstance(node, int) and not isinstance(node, bool) and not (
+            -(2 ** 63) <= node < 2 ** 63):
+        yield shown(key) if len(key) > 80 else key, math.floor(
+            node.bit_length() * math.log10(2)) + 1
 
 
 def read_toml(path: str | Path, error: type[ConfigError] = ConfigError) -> dict:

@@ -78,6 +78,11 @@ def _any_controller(value, handler):
     if isinstance(value, BaseModel) and external.is_external(value) and isinstance(
             getattr(type(value), "CONTROLLER_MODULE", None), str):
         return value
+    if isinstance(value, dict) and "kind" in value and not isinstance(value["kind"], str):
+        # said here: pydantic's own message would print the value, which may be any size
+        raise ValueError(f"kind must be a text: one of {', '.join(SCENARIO_CONTROLLERS)}, or "
+                         "a controller of your own by import path; got a "
+                         f"{type(value['kind']).__name__}")
     return handler(value)
 
 
