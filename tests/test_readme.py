@@ -285,6 +285,34 @@ def check_analysis(out: Path) -> None:
         assert report["stable"] == ("unstable" not in row[1])
 
 
+#: The rows of docs/controllers.md's table of what the controllers are not told: the case.
+UNKNOWN_ROWS = {"nothing (nominal)": "nominal", "+1 kg payload from the start": "payload-1kg",
+                "+3 kg payload picked up at 4 s": "pickup-3kg",
+                "supply from 6 to 5 bar gauge at 3 s": "supply-drop"}
+
+
+def check_unknown_to_controllers(out: Path) -> None:
+    """docs/controllers.md: the gait's NRMSE per case and controller, and the square's with
+    1 kg unknown against its floor (14.21 deg) and its overshoots (9 to 15 deg)."""
+    rows = read_csv(out / "compare.csv")
+    assert rows and not any(row["failed"] for row in rows)
+    measured = {(r["controller"], r["reference"], r["disturbance"]): r for r in rows}
+    [(page, head, table)] = stated_tables("| gait NRMSE %, unknown to the controllers")
+    assert {row[0] for row in table} == set(UNKNOWN_ROWS), page
+    for row in table:
+        for controller, cell in zip(head[1:], row[1:]):
+            value = float(measured[(controller, "gait", UNKNOWN_ROWS[row[0]])]["nrmse_pct"])
+            assert_stated(cell, value, f"{page}: {row[0]}, {controller}")
+    square = {c: measured[(c, "square", "payload-1kg")] for c in head[1:]}
+    for controller, stated in (("pid", "14.29"), ("lqr", "14.41"), ("adaptive", "14.68")):
+        assert_stated(stated, float(square[controller]["rmse_deg"]), f"square, {controller}")
+    assert all(float(r["rmse_deg"]) <= 1.05 * 14.21 for r in square.values())
+    assert all(9.0 - 0.5 <= float(r["overshoot_deg"]) <= 15.0 for r in square.values())
+    for controller, stated in (("adaptive", "0.51"), ("adaptive-fast", "1.53")):
+        value = float(measured[(controller, "square", "nominal")]["overshoot_deg"])
+        assert_stated(stated, value, f"square overshoot, {controller}")
+
+
 def check_lqr_analysis(out: Path) -> None:
     """docs/controllers.md: the LQR's seven design points are stable, the least damped pole
     near 7.7 Hz with a damping ratio above 0.9, the slowest at |z| = 0.9991."""
@@ -385,6 +413,8 @@ FIGURES = {
     "pamsim floor --pressures 0.5 --out floor/": check_floor,
     "pamsim analyse examples/knee_sine.toml --out analysis/": check_analysis,
     "pamsim analyse examples/knee_gait_lqr.toml --out analyse-lqr/": check_lqr_analysis,
+    "pamsim compare examples/compare/adaptive.toml --out compare-adaptive/":
+        check_unknown_to_controllers,
     "pamsim run examples/knee_gait_lqr.toml --out lqr/": check_lqr_run,
     "pamsim run examples/leg_gait.toml --out leg/": lambda out: check_leg_gait(out, 0),
     "pamsim run examples/leg_gait_pid.toml --out leg-pid/": lambda out: check_leg_gait(out, 1),
