@@ -259,8 +259,8 @@ def test_warm_compiles_what_it_is_asked_for_and_refuses_unknown_parts():
     warm(controllers=("pid",), methods=("rk4",), entry_points=("simulate",), report=lines.append)
     assert lines == [lines[0]] and lines[0].startswith("  orifice flow, rk4, pid: ")
     assert kernel_key("knee", "rhs_into_orifice", "pid", TABLEAUS["rk4"]) in _LOADED
-    with pytest.raises(ValueError, match="unknown controller kind 'lqr'"):
-        warm(controllers=("lqr",), methods=("rk4",), entry_points=("simulate",))
+    with pytest.raises(ValueError, match="unknown controller kind 'nmpc'"):
+        warm(controllers=("nmpc",), methods=("rk4",), entry_points=("simulate",))
     with pytest.raises(ValueError, match="unknown entry points"):
         warm(entry_points=("run_everything",))
 
