@@ -313,6 +313,43 @@ def check_unknown_to_controllers(out: Path) -> None:
         assert_stated(stated, value, f"square overshoot, {controller}")
 
 
+def check_floor_1kg(out: Path) -> None:
+    """docs/controllers.md: the 1 kg knee's square floor, 14.21 deg, whose best commands
+    overshoot by 1.0 to 1.4 deg."""
+    assert_stated("14.21", json.loads((out / "floor.json").read_text())["rmse_floor_deg"],
+                  "floor, 1 kg")
+    rows = read_csv(out / "floor_commands.csv")
+    down = -30.0 - min(float(r["down_theta_deg"]) for r in rows)
+    up = max(float(r["up_theta_deg"]) for r in rows) - 30.0
+    assert_stated("1.0", min(down, up), "floor overshoot, smaller")
+    assert_stated("1.4", max(down, up), "floor overshoot, larger")
+
+
+#: docs/controllers.md's table of the square with 1 kg known: its rows' controller and case.
+SHAPED_ROWS = {"`pid`": "pid", "`sliding-mode`": "sliding-mode",
+               "`sliding-mode` with steps shaped to 10000 deg/s^2": "sliding-mode-shaped",
+               "`lqr`": "lqr"}
+
+
+def check_shaped_steps(out: Path) -> None:
+    rows = read_csv(out / "compare.csv")
+    assert rows and not any(row["failed"] for row in rows)
+    measured = {(r["controller"], r["disturbance"]): r for r in rows}
+    [(page, _, table)] = stated_tables("| square, ±30°, 1 kg payload known to the model")
+    for row in table:
+        if row[0] not in SHAPED_ROWS:
+            continue  # the floor's row: checked with its command
+        r = measured[(SHAPED_ROWS[row[0]], "payload-1kg")]
+        assert_stated(row[1], float(r["rmse_deg"]), f"{page}: {row[0]} RMSE")
+        assert_stated(row[2], float(r["overshoot_deg"]), f"{page}: {row[0]} overshoot")
+    assert_stated("14.13", float(measured[("sliding-mode-shaped", "nominal")]["rmse_deg"]),
+                  "shaped on the light knee")
+    assert_stated("12.12", float(measured[("sliding-mode", "nominal")]["rmse_deg"]),
+                  "sliding mode on the light knee")
+    shaped = float(measured[("sliding-mode-shaped", "payload-1kg")]["rmse_deg"])
+    assert_stated("3.8", 100.0 * (shaped / 14.21 - 1.0), "shaped above the floor")
+
+
 def check_lqr_analysis(out: Path) -> None:
     """docs/controllers.md: the LQR's seven design points are stable, the least damped pole
     near 7.7 Hz with a damping ratio above 0.9, the slowest at |z| = 0.9991."""
@@ -415,6 +452,9 @@ FIGURES = {
     "pamsim analyse examples/knee_gait_lqr.toml --out analyse-lqr/": check_lqr_analysis,
     "pamsim compare examples/compare/adaptive.toml --out compare-adaptive/":
         check_unknown_to_controllers,
+    "pamsim floor examples/knee_square_1kg.toml --pressures 1 --out floor-1kg/":
+        check_floor_1kg,
+    "pamsim compare examples/compare/steps.toml --out compare-steps/": check_shaped_steps,
     "pamsim run examples/knee_gait_lqr.toml --out lqr/": check_lqr_run,
     "pamsim run examples/leg_gait.toml --out leg/": lambda out: check_leg_gait(out, 0),
     "pamsim run examples/leg_gait_pid.toml --out leg-pid/": lambda out: check_leg_gait(out, 1),

@@ -67,7 +67,7 @@ from numba import njit
 from pydantic import model_validator
 
 import pamsim.controllers.sliding_mode as sliding_mode
-from pamsim.controllers.inverse import measured_pressure_sum, require_invertible
+from pamsim.controllers.inverse import require_invertible
 from pamsim.controllers.sliding_mode import sliding_command
 from pamsim.params import Params, SampleRateOfTable, quantity, tables_start_from_defaults
 from pamsim.plants.knee import GRAVITY, SHANK_LENGTH
@@ -76,10 +76,10 @@ KIND = "adaptive"
 #: Written for the knee (it inverts its model), and writes both of its valve commands.
 PLANTS, COMMANDS_WRITTEN = ("knee",), 2
 TUNABLE = ("sliding.surface_slope_per_s", "sliding.boundary_layer_rad_s", "adaptation_rate")
-N_SLIDING_GAINS = 6
+N_SLIDING_GAINS = sliding_mode.N_GAINS
 ADAPTATION, MAX_PAYLOAD, ADAPTATION_BAND, SATURATED_SCALE = range(N_SLIDING_GAINS,
                                                              N_SLIDING_GAINS + 4)
-ESTIMATE = 2  # after the sliding mode's two states
+ESTIMATE = sliding_mode.N_STATES  # after the sliding mode's states
 COMMAND_LIMIT = 1.0  # every valve command lies in [-1, 1]
 
 
@@ -116,6 +116,15 @@ class AdaptiveParams(Params, SampleRateOfTable):
         "and gains nothing on the square once adaptation_band holds the estimate", ge=0.0, le=1.0)
 
     @model_validator(mode="after")
+    def _no_step_shaping(self) -> AdaptiveParams:
+        if self.sliding.step_acceleration_deg_s2 is not None:
+            raise ValueError("sliding.step_acceleration_deg_s2: the adaptive controller does "
+                             "not shape steps yet (its payload estimate is taken against the "
+                             "reference as it is); leave it empty, or use kind = "
+                             "\"sliding-mode\" with the payload in its model")
+        return self
+
+    @model_validator(mode="after")
     def _initial_payload_admissible(self) -> AdaptiveParams:
         if self.initial_payload_kg > self.max_payload_kg:
             raise ValueError(f"initial_payload_kg = {self.initial_payload_kg:g} kg exceeds "
@@ -135,14 +144,16 @@ def update(t, reference, measurement, state, gains, model, command):
     by the saturated factor while a valve command is at its limit.
     """
     estimate = state[ESTIMATE]
-    s = sliding_command(reference, measurement, state, gains, model, estimate, command)
+    s, angle, acceleration = sliding_command(reference, measurement, state, gains, model,
+                                             estimate, command)
     if abs(s) >= gains[ADAPTATION_BAND] * gains[sliding_mode.PHI]:
         return  # reaching phase: the error is the transient's, not the payload's
     rate = gains[ADAPTATION]
     if abs(command[0]) >= COMMAND_LIMIT or abs(command[1]) >= COMMAND_LIMIT:
         rate *= gains[SATURATED_SCALE]
     length = model[SHANK_LENGTH]
-    regressor = length * (model[GRAVITY] * math.sin(reference[0]) + length * reference[2])
+    # the reference the sliding variable was taken against (the shaped one, if shaped)
+    regressor = length * (model[GRAVITY] * math.sin(angle) + length * acceleration)
     estimate += rate * gains[sliding_mode.SAMPLE_PERIOD] * s * regressor
     state[ESTIMATE] = min(max(estimate, 0.0), gains[MAX_PAYLOAD])
 
@@ -158,4 +169,5 @@ def pack(params: AdaptiveParams, plant=None) -> np.ndarray:
 
 def initial_state(params, reference, measurement, plant) -> np.ndarray:
     """The sliding mode's state, then the payload estimate [kg]."""
-    return np.array([0.0, measured_pressure_sum(measurement, plant), params.initial_payload_kg])
+    return np.append(sliding_mode.initial_state(params.sliding, reference, measurement, plant),
+                     params.initial_payload_kg)

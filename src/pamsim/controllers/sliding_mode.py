@@ -38,14 +38,24 @@ from pamsim.controllers.inverse import (
     write_commands,
 )
 from pamsim.params import Params, SampleRate, quantity
-from pamsim.plants.knee import PAYLOAD, THREE_THREE_PAIR, VALVE_LAYOUT
+from pamsim.plants.knee import (
+    INERTIA,
+    PAYLOAD,
+    SHANK_LENGTH,
+    THREE_THREE_PAIR,
+    VALVE_LAYOUT,
+)
 
 KIND = "sliding-mode"
 #: Written for the knee (it inverts its model), and writes both of its valve commands.
 PLANTS, COMMANDS_WRITTEN = ("knee",), 2
 TUNABLE = ("surface_slope_per_s", "switching_gain", "boundary_layer_rad_s")
-LAMBDA, GAIN, PHI, INTEGRAL_GAIN, FORCE_RATE, SAMPLE_PERIOD = range(6)
-INTEGRAL, PRESSURE_SUM = 0, 1
+LAMBDA, GAIN, PHI, INTEGRAL_GAIN, FORCE_RATE, SAMPLE_PERIOD, STEP_ACCELERATION = range(7)
+N_GAINS = 7
+#: The state: the integral of s, the pressure sum held, and the shaped reference's angle
+#: [rad] and rate [rad/s] (:func:`shaped_reference`).
+INTEGRAL, PRESSURE_SUM, SHAPED_ANGLE, SHAPED_RATE = range(4)
+N_STATES = 4
 
 
 class SlidingModeParams(Params, SampleRate):
@@ -68,18 +78,80 @@ class SlidingModeParams(Params, SampleRate):
         gt=0.0, le=500.0)
     sample_rate_hz: float = quantity(1000.0, "Hz", "Controller sample rate",
                                      "not in the paper: 1 kHz, as the PID", gt=0.0, le=1.0e5)
+    step_acceleration_deg_s2: float | None = quantity(
+        None, "deg/s^2", "Largest acceleration of the reference the loop follows, for the "
+        "model's inertia: a step is shaped to full acceleration, then full braking "
+        "(time-optimal); empty: the reference as it is",
+        "Zanasi, Guarino Lo Bianco & Tonielli 2000 (acceleration-limited filters)",
+        gt=0.0, le=1.0e7)
 
 
 PARAMS = SlidingModeParams
 
 
 @njit(cache=True, error_model="numpy")
+def switching_function(e, de, accel, ts):
+    """Where the error ``e`` [rad] and its rate ``de`` [rad/s] lie against the braking curve
+    of a filter stepped as the loop steps it (``v += ts a; x += ts v``): zero on the curve,
+    whose braking distance at full ``accel`` is ``de^2 / (2 accel) - |de| ts / 2`` (none
+    below a period's worth of braking, ``|de| <= accel ts``); positive beyond it on the side
+    of positive ``e``."""
+    distance = max(0.0, de * de / (2.0 * accel) - 0.5 * ts * abs(de))
+    return e + distance if de > 0.0 else e - distance
+
+
+@njit(cache=True, error_model="numpy")
+def shaped_reference(reference, state, accel, ts):
+    """The reference the loop follows now, ``[r, r', r'']``, and the shaped state one period on.
+
+    With ``accel`` [rad/s^2] > 0, a second-order filter follows the reference, its
+    acceleration at most ``accel`` away from the reference's own: each period it takes the
+    acceleration in ``[-accel, accel]`` that puts its error on the braking curve of
+    :func:`switching_function` (found by bisection, the curve being monotonic in it), or the
+    limit when the curve is out of reach. A step becomes full acceleration, then full
+    braking that stops on it (time-optimal to a period); a smooth reference within the limit
+    passes through. With ``accel <= 0`` the reference is returned as it is.
+    """
+    out = np.empty(3)
+    if accel <= 0.0:
+        out[0], out[1], out[2] = reference[0], reference[1], reference[2]
+        return out
+    x, v = state[SHAPED_ANGLE], state[SHAPED_RATE]
+    e, de = x - reference[0], v - reference[1]
+    low, high = -accel, accel
+    if switching_function(e + ts * (de + ts * low), de + ts * low, accel, ts) >= 0.0:
+        u = low
+    elif switching_function(e + ts * (de + ts * high), de + ts * high, accel, ts) <= 0.0:
+        u = high
+    else:
+        for _ in range(48):
+            mid = 0.5 * (low + high)
+            if switching_function(e + ts * (de + ts * mid), de + ts * mid, accel, ts) > 0.0:
+                high = mid
+            else:
+                low = mid
+        u = 0.5 * (low + high)
+    a = reference[2] + u
+    out[0], out[1], out[2] = x, v, a
+    v_next = v + ts * a
+    state[SHAPED_RATE] = v_next
+    state[SHAPED_ANGLE] = x + ts * v_next
+    return out
+
+
+@njit(cache=True, error_model="numpy")
 def sliding_command(reference, measurement, state, gains, model, payload, command):
     """Equivalent control from the model (with ``payload``) plus the saturated switching.
 
-    Returns the sliding variable s [rad/s].
+    Returns the sliding variable s [rad/s], and the angle [rad] and acceleration [rad/s^2]
+    of the reference it followed (the shaped one, with ``step_acceleration_deg_s2``).
     """
     ts = gains[SAMPLE_PERIOD]
+    accel = gains[STEP_ACCELERATION]
+    if accel > 0.0:  # the limit is the model's inertia's: scaled to the payload assumed
+        arm = model[SHANK_LENGTH] * model[SHANK_LENGTH]
+        accel *= (model[INERTIA] + model[PAYLOAD] * arm) / (model[INERTIA] + payload * arm)
+    reference = shaped_reference(reference, state, accel, ts)
     s = (reference[1] - measurement[1]) + gains[LAMBDA] * (reference[0] - measurement[0])
     ratio = s / gains[PHI]
     switching = gains[GAIN] * min(max(ratio + state[INTEGRAL], -1.0), 1.0)
@@ -95,7 +167,7 @@ def sliding_command(reference, measurement, state, gains, model, payload, comman
         u = five_three_command(reference, measurement, model, payload, ts, gains[FORCE_RATE])
         command[0] = min(max(u + switching, -1.0), 1.0)
         command[1] = -command[0]
-    return s
+    return s, reference[0], reference[2]
 
 
 @njit(cache=True, error_model="numpy")
@@ -105,13 +177,17 @@ def update(t, reference, measurement, state, gains, model, command):
 
 
 def pack(params: SlidingModeParams, plant=None) -> np.ndarray:
-    """``[lambda, k, phi, k_i, force rate [1/s], Ts]``."""
+    """``[lambda, k, phi, k_i, force rate [1/s], Ts, step acceleration [rad/s^2] (0: off)]``."""
     require_invertible(KIND, plant)
+    accel = params.step_acceleration_deg_s2
     return np.array([params.surface_slope_per_s, params.switching_gain,
                      params.boundary_layer_rad_s, params.integral_gain_per_s,
-                     2.0 * math.pi * params.force_bandwidth_hz, params.sample_period])
+                     2.0 * math.pi * params.force_bandwidth_hz, params.sample_period,
+                     0.0 if accel is None else math.radians(accel)])
 
 
 def initial_state(params, reference, measurement, plant) -> np.ndarray:
-    """No integral; the pressure sum to hold (two-valve layout) is the measured one [Pa]."""
-    return np.array([0.0, measured_pressure_sum(measurement, plant)])
+    """No integral; the pressure sum to hold (two-valve layout) is the measured one [Pa];
+    the shaped reference starts on the reference."""
+    return np.array([0.0, measured_pressure_sum(measurement, plant), float(reference[0]),
+                     float(reference[1])])
