@@ -6,6 +6,8 @@
   of threads, metrics per run;
 - :mod:`pamsim.run.open_loop`: the knee under a recorded valve command;
 - :mod:`pamsim.run.rig`: the single-muscle rig of the paper's Section III;
+- :mod:`pamsim.run.policy`: a Python policy's loop; :mod:`pamsim.run.trace`: a
+  controller's inner state along a run;
 - :mod:`pamsim.run.result`: :class:`~pamsim.run.result.SimulationResult`, named signals with
   units, metrics and files.
 """
