@@ -121,3 +121,39 @@ def test_within_the_band_the_gradient_step_by_hand_and_frozen_when_saturated():
 def test_the_initial_estimate_must_be_admissible():
     with pytest.raises(ValueError, match="initial_payload_kg = 12 kg exceeds max_payload_kg"):
         AdaptiveParams(initial_payload_kg=12.0)
+
+
+def test_the_torque_estimator_finds_the_payload_it_is_not_told():
+    """From the joint's equation of motion with the muscles' torque from the measured
+    pressures: 1 kg from the start and a 3 kg pick-up at 4 s, each within 1 % 2 s on."""
+    from pamsim import GaitReference
+    from pamsim.controllers.adaptive import ESTIMATE
+    from pamsim.disturbances import Disturbances, PayloadChange
+    from pamsim.run.trace import controller_trace
+
+    params = AdaptiveParams(estimator="torque", estimate_filter_hz=15.0, estimate_memory_s=0.05)
+    heavy = KneeParams(joint=KneeParams().joint.model_copy(update={"payload_kg": 1.0}))
+    _, states = controller_trace(heavy, params, GaitReference(), duration=3.0,
+                                 model=KneeParams())
+    assert states[2000, ESTIMATE] == pytest.approx(1.0, rel=0.01)
+    pickup = Disturbances(payload=PayloadChange(mass_kg=3.0, at_s=4.0))
+    _, states = controller_trace(KneeParams(), params, GaitReference(), duration=6.5,
+                                 disturbances=pickup)
+    assert abs(states[3900, ESTIMATE]) < 0.05 and states[6000, ESTIMATE] == pytest.approx(
+        3.0, rel=0.01)
+
+
+def test_shaped_steps_with_the_torque_estimator_stop_a_payload_it_is_not_told():
+    from pamsim import SquareReference, simulate
+
+    heavy = KneeParams(joint=KneeParams().joint.model_copy(update={"payload_kg": 1.0}))
+    plain = simulate(heavy, AdaptiveParams(), SquareReference(), duration=6.0,
+                     model=KneeParams())
+    shaped = simulate(heavy, AdaptiveParams(
+        estimator="torque", estimate_filter_hz=15.0, estimate_memory_s=0.05,
+        sliding=SlidingModeParams(step_acceleration_deg_s2=40000.0)), SquareReference(),
+        duration=6.0, model=KneeParams())
+    overshoot_plain, _ = step_response(plain.time, plain["reference"], plain["theta"])
+    overshoot_shaped, _ = step_response(shaped.time, shaped["reference"], shaped["theta"])
+    assert overshoot_plain > 5.0 and overshoot_shaped < 1.0
+    assert shaped.metrics().rmse_deg <= 1.02 * plain.metrics().rmse_deg

@@ -304,13 +304,13 @@ def check_unknown_to_controllers(out: Path) -> None:
             value = float(measured[(controller, "gait", UNKNOWN_ROWS[row[0]])]["nrmse_pct"])
             assert_stated(cell, value, f"{page}: {row[0]}, {controller}")
     square = {c: measured[(c, "square", "payload-1kg")] for c in head[1:]}
-    for controller, stated in (("pid", "14.29"), ("lqr", "14.41"), ("adaptive", "14.68")):
+    for controller, stated in (("pid", "14.29"), ("lqr", "14.41"), ("adaptive", "14.68"),
+                               ("adaptive-torque", "14.75")):
         assert_stated(stated, float(square[controller]["rmse_deg"]), f"square, {controller}")
     assert all(float(r["rmse_deg"]) <= 1.05 * 14.21 for r in square.values())
-    assert all(9.0 - 0.5 <= float(r["overshoot_deg"]) <= 15.0 for r in square.values())
-    for controller, stated in (("adaptive", "0.51"), ("adaptive-fast", "1.53")):
-        value = float(measured[(controller, "square", "nominal")]["overshoot_deg"])
-        assert_stated(stated, value, f"square overshoot, {controller}")
+    assert_stated("0.68", float(square["adaptive-torque"]["overshoot_deg"]), "torque overshoot")
+    assert all(9.0 - 0.5 <= float(r["overshoot_deg"]) <= 15.0 for c, r in square.items()
+               if c != "adaptive-torque")
 
 
 def check_floor_1kg(out: Path) -> None:

@@ -4,7 +4,8 @@ The filter on its own: a step becomes full acceleration, then full braking that 
 (within a hundredth of a degree, in the time-optimal ``2 sqrt(d / a)`` to a period), its
 acceleration never beyond the limit; a smooth reference within the limit passes through.
 In the loop: the knee with a 1 kg payload its model knows stops on the square's steps
-instead of overshooting them, at no cost in RMSE; the adaptive controller refuses it.
+instead of overshooting them, at no cost in RMSE; a moving reference is not shaped; the
+adaptive controller takes it with its torque estimator only.
 """
 from __future__ import annotations
 
@@ -77,6 +78,18 @@ def test_the_knee_with_a_known_payload_stops_on_the_squares_steps():
     assert shaped.metrics().rmse_deg <= 1.01 * plain.metrics().rmse_deg
 
 
-def test_the_adaptive_controller_refuses_step_shaping():
-    with pytest.raises(ValidationError, match="does not shape steps yet"):
-        AdaptiveParams(sliding=SlidingModeParams(step_acceleration_deg_s2=10000.0))
+def test_the_adaptive_controller_shapes_steps_with_its_torque_estimator_only():
+    shaped = SlidingModeParams(step_acceleration_deg_s2=10000.0)
+    with pytest.raises(ValidationError, match="with estimator = \"torque\" only"):
+        AdaptiveParams(sliding=shaped)
+    assert AdaptiveParams(sliding=shaped, estimator="torque").sliding == shaped
+
+
+def test_a_moving_reference_is_not_shaped():
+    """The gait gives its own rate: it passes as it is, whatever the limit."""
+    from pamsim import GaitReference
+
+    plain = simulate(KneeParams(), SlidingModeParams(), GaitReference(), duration=2.0)
+    limited = simulate(KneeParams(), SlidingModeParams(step_acceleration_deg_s2=1000.0),
+                       GaitReference(), duration=2.0)
+    np.testing.assert_allclose(limited.states, plain.states, rtol=1e-12, atol=1e-9)

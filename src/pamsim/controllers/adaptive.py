@@ -70,7 +70,19 @@ import pamsim.controllers.sliding_mode as sliding_mode
 from pamsim.controllers.inverse import require_invertible
 from pamsim.controllers.sliding_mode import sliding_command
 from pamsim.params import Params, SampleRateOfTable, quantity, tables_start_from_defaults
-from pamsim.plants.knee import GRAVITY, SHANK_LENGTH
+from pamsim.plants.knee import (
+    EXTERNAL_TORQUE,
+    GRAVITY,
+    INERTIA,
+    P_EXTENSOR,
+    P_FLEXOR,
+    PULLEY_RADIUS,
+    SHANK_LENGTH,
+    SHANK_MASS,
+    forces,
+    joint_kinematics,
+)
+from pamsim.plants.knee import N_STATES as N_PLANT_STATES
 
 KIND = "adaptive"
 #: Written for the knee (it inverts its model), and writes both of its valve commands.
@@ -79,7 +91,19 @@ TUNABLE = ("sliding.surface_slope_per_s", "sliding.boundary_layer_rad_s", "adapt
 N_SLIDING_GAINS = sliding_mode.N_GAINS
 ADAPTATION, MAX_PAYLOAD, ADAPTATION_BAND, SATURATED_SCALE = range(N_SLIDING_GAINS,
                                                              N_SLIDING_GAINS + 4)
+#: The torque estimator's gains: on (1) or off (0), its filter's step ``1 - exp(-c Ts)``
+#: and cut-off ``c`` [rad/s], its forgetting factor per period.
+TORQUE_ON, FILTER_STEP, FILTER_CUTOFF, FORGETTING = range(N_SLIDING_GAINS + 4,
+                                                          N_SLIDING_GAINS + 8)
 ESTIMATE = sliding_mode.N_STATES  # after the sliding mode's states
+#: The torque estimator's state: the filtered acceleration [rad/s^2], muscles' torque [N m]
+#: and sin(theta) [-], the least squares' covariance [kg^2 / (N m)^2], and the rate, torque
+#: and sine of the instant before (the acceleration is the rate's difference over a period,
+#: the torque and sine their mean over it: the three at the same half period).
+(FILTERED_ACCELERATION, FILTERED_TORQUE, FILTERED_SINE, COVARIANCE, LAST_RATE, LAST_TORQUE,
+ LAST_SINE) = range(ESTIMATE + 1, ESTIMATE + 8)
+#: The covariance at the start and its largest value (no wind-up while nothing excites it).
+INITIAL_COVARIANCE, MAX_COVARIANCE = 1.0, 100.0
 COMMAND_LIMIT = 1.0  # every valve command lies in [-1, 1]
 
 
@@ -109,6 +133,19 @@ class AdaptiveParams(Params, SampleRateOfTable):
         "Ioannou & Sun 1996, ch. 8 (adapt where the error model holds); 0.5: pamsim, square "
         "overshoot 0.51 deg with the gait and robustness cases unchanged (0.3: 0.42 deg, "
         "robust gait worse)", gt=0.0, le=1.0e3)
+    estimator: Literal["tracking", "torque"] = quantity(
+        "tracking", "-", "What the payload estimate learns from: the sliding variable "
+        "(tracking, the gradient law above) or the joint's equation of motion with the "
+        "muscles' torque from the measured pressures (torque, filtered least squares)",
+        "Slotine & Li 1991, sec. 8.7 (prediction-error and composite adaptation); "
+        "Ljung 1999 (least squares with forgetting)")
+    estimate_filter_hz: float = quantity(
+        5.0, "Hz", "Cut-off of the first-order filter on both sides of the torque "
+        "estimator's equation of motion (no acceleration is differentiated)", "pamsim",
+        gt=0.0, le=500.0)
+    estimate_memory_s: float = quantity(
+        0.5, "s", "Memory of the torque estimator's least squares (forgetting time)",
+        "pamsim", gt=0.0, le=1.0e4)
     saturated_adaptation_scale: float = quantity(
         1.0, "-", "Factor on the adaptation gain while a valve command is at its limit "
         "(0 freezes the estimate, 1 adapts as elsewhere)",
@@ -117,11 +154,11 @@ class AdaptiveParams(Params, SampleRateOfTable):
 
     @model_validator(mode="after")
     def _no_step_shaping(self) -> AdaptiveParams:
-        if self.sliding.step_acceleration_deg_s2 is not None:
-            raise ValueError("sliding.step_acceleration_deg_s2: the adaptive controller does "
-                             "not shape steps yet (its payload estimate is taken against the "
-                             "reference as it is); leave it empty, or use kind = "
-                             "\"sliding-mode\" with the payload in its model")
+        if self.sliding.step_acceleration_deg_s2 is not None and self.estimator != "torque":
+            raise ValueError("sliding.step_acceleration_deg_s2: the adaptive controller "
+                             "shapes steps with estimator = \"torque\" only (the tracking "
+                             "estimate is taken against the reference as it is); set the "
+                             "estimator, or leave step_acceleration_deg_s2 empty")
         return self
 
     @model_validator(mode="after")
@@ -146,6 +183,9 @@ def update(t, reference, measurement, state, gains, model, command):
     estimate = state[ESTIMATE]
     s, angle, acceleration = sliding_command(reference, measurement, state, gains, model,
                                              estimate, command)
+    if gains[TORQUE_ON] != 0.0:
+        torque_estimate(measurement, state, gains, model)
+        return
     if abs(s) >= gains[ADAPTATION_BAND] * gains[sliding_mode.PHI]:
         return  # reaching phase: the error is the transient's, not the payload's
     rate = gains[ADAPTATION]
@@ -158,16 +198,77 @@ def update(t, reference, measurement, state, gains, model, command):
     state[ESTIMATE] = min(max(estimate, 0.0), gains[MAX_PAYLOAD])
 
 
+@njit(cache=True, error_model="numpy")
+def torque_estimate(measurement, state, gains, model):
+    """One step of the torque estimator: the payload from the joint's equation of motion.
+
+    The model's equation of motion, with the muscles' torque ``tau`` computed from the
+    measured pressures, angle and rate by the plant's own force law (static law minus braid
+    friction), is linear in the payload:
+
+    ``tau - I theta'' - (m/2) g l sin(theta) + tau_ext = m_p (l^2 theta'' + g l sin(theta))``
+
+    The acceleration is the measured rate's difference over a control period and the torque
+    and ``sin(theta)`` their means over it (all three at the same half period), each then
+    filtered by one first-order low-pass (cut-off ``estimate_filter_hz``), which smooths the
+    difference's noise; the payload is the least-squares ratio of the two sides with
+    exponential forgetting (memory ``estimate_memory_s``), its covariance bounded and the
+    estimate projected onto ``[0, max_payload_kg]``.
+    """
+    theta, omega = measurement[0], measurement[1]
+    eps1, eps2, rate1, rate2 = joint_kinematics(theta, omega, model)
+    x = np.zeros(N_PLANT_STATES)
+    x[P_FLEXOR], x[P_EXTENSOR] = measurement[2], measurement[3]
+    f1, f2 = forces(x, model, eps1, eps2, rate1, rate2)
+    tau = model[PULLEY_RADIUS] * (f1 - f2)
+    sine = math.sin(theta)
+    step, ts = gains[FILTER_STEP], gains[sliding_mode.SAMPLE_PERIOD]
+    state[FILTERED_ACCELERATION] += step * ((omega - state[LAST_RATE]) / ts
+                                            - state[FILTERED_ACCELERATION])
+    state[FILTERED_TORQUE] += step * (0.5 * (tau + state[LAST_TORQUE]) - state[FILTERED_TORQUE])
+    state[FILTERED_SINE] += step * (0.5 * (sine + state[LAST_SINE]) - state[FILTERED_SINE])
+    state[LAST_RATE], state[LAST_TORQUE], state[LAST_SINE] = omega, tau, sine
+    acceleration = state[FILTERED_ACCELERATION]
+    length, g = model[SHANK_LENGTH], model[GRAVITY]
+    y = (state[FILTERED_TORQUE] - model[INERTIA] * acceleration
+         - 0.5 * model[SHANK_MASS] * g * length * state[FILTERED_SINE] + model[EXTERNAL_TORQUE])
+    phi = length * length * acceleration + g * length * state[FILTERED_SINE]
+    forget, p = gains[FORGETTING], state[COVARIANCE]
+    gain = p * phi / (forget + phi * phi * p)
+    estimate = state[ESTIMATE] + gain * (y - phi * state[ESTIMATE])
+    state[COVARIANCE] = min((p - gain * phi * p) / forget, MAX_COVARIANCE)
+    state[ESTIMATE] = min(max(estimate, 0.0), gains[MAX_PAYLOAD])
+
+
 def pack(params: AdaptiveParams, plant=None) -> np.ndarray:
     """The sliding mode's gains, then gamma, the largest payload [kg], the adaptation
     band [-] and the factor under saturation [-]."""
     require_invertible(KIND, plant)
+    ts = params.sliding.sample_period
+    cutoff = 2.0 * math.pi * params.estimate_filter_hz
     return np.append(sliding_mode.pack(params.sliding),
                      [params.adaptation_rate, params.max_payload_kg, params.adaptation_band,
-                      params.saturated_adaptation_scale])
+                      params.saturated_adaptation_scale,
+                      1.0 if params.estimator == "torque" else 0.0,
+                      1.0 - math.exp(-cutoff * ts), cutoff,
+                      math.exp(-ts / params.estimate_memory_s)])
 
 
 def initial_state(params, reference, measurement, plant) -> np.ndarray:
-    """The sliding mode's state, then the payload estimate [kg]."""
-    return np.append(sliding_mode.initial_state(params.sliding, reference, measurement, plant),
-                     params.initial_payload_kg)
+    """The sliding mode's state, the payload estimate [kg], then the torque estimator's
+    filters (at the sensors' first reading, the torque at the start's) and covariance."""
+    torque = start_torque(measurement, plant)
+    return np.concatenate([
+        sliding_mode.initial_state(params.sliding, reference, measurement, plant),
+        [params.initial_payload_kg, 0.0, torque, math.sin(float(measurement[0])),
+         INITIAL_COVARIANCE, float(measurement[1]), torque, math.sin(float(measurement[0]))]])
+
+
+def start_torque(measurement, plant) -> float:
+    """The muscles' torque at the sensors' reading [N m] (the plant's force law)."""
+    eps1, eps2, rate1, rate2 = joint_kinematics(float(measurement[0]), float(measurement[1]),
+                                                plant)
+    x = np.zeros(N_PLANT_STATES)
+    x[P_FLEXOR], x[P_EXTENSOR] = measurement[2], measurement[3]
+    f1, f2 = forces(x, plant, eps1, eps2, rate1, rate2)
+    return float(plant[PULLEY_RADIUS] * (f1 - f2))

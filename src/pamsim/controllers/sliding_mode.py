@@ -104,17 +104,20 @@ def switching_function(e, de, accel, ts):
 def shaped_reference(reference, state, accel, ts):
     """The reference the loop follows now, ``[r, r', r'']``, and the shaped state one period on.
 
-    With ``accel`` [rad/s^2] > 0, a second-order filter follows the reference, its
-    acceleration at most ``accel`` away from the reference's own: each period it takes the
-    acceleration in ``[-accel, accel]`` that puts its error on the braking curve of
-    :func:`switching_function` (found by bisection, the curve being monotonic in it), or the
-    limit when the curve is out of reach. A step becomes full acceleration, then full
-    braking that stops on it (time-optimal to a period); a smooth reference within the limit
-    passes through. With ``accel <= 0`` the reference is returned as it is.
+    With ``accel`` [rad/s^2] > 0, a reference held still (its rate and acceleration zero: a
+    square, a table held between rows) is followed by a second-order filter whose
+    acceleration stays within ``[-accel, accel]``: each period it takes the acceleration
+    that puts its error on the braking curve of :func:`switching_function` (found by
+    bisection, the curve being monotonic in it), or the limit when the curve is out of
+    reach. A step becomes full acceleration, then full braking that stops on it
+    (time-optimal to a period). A moving reference (its rate or acceleration given) passes
+    as it is, the filter riding on it; so does any reference with ``accel <= 0``.
     """
     out = np.empty(3)
-    if accel <= 0.0:
+    if accel <= 0.0 or reference[1] != 0.0 or reference[2] != 0.0:
+        # no limit, or a moving reference (its own rate given): as it is, the filter on it
         out[0], out[1], out[2] = reference[0], reference[1], reference[2]
+        state[SHAPED_ANGLE], state[SHAPED_RATE] = reference[0] + ts * reference[1], reference[1]
         return out
     x, v = state[SHAPED_ANGLE], state[SHAPED_RATE]
     e, de = x - reference[0], v - reference[1]
