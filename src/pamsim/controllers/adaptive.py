@@ -40,6 +40,15 @@ square once the band holds the estimate) the square overshoots 0.51 deg, the
 gait's tracking is unchanged and the estimate still converges on a known
 payload.
 
+``estimator = "torque"`` learns the payload from the joint's equation of motion instead
+(:func:`torque_estimate`): with the muscles' torque computed from the measured pressures,
+angle and rate by the plant's force law, the equation is linear in the payload, and its
+filtered sides give the payload by least squares with forgetting (a prediction-error
+estimate [5]_, sec. 8.7; [8]_). It does not read the tracking error, so a step's transient
+does not move it, and the steps can then be shaped to the estimated inertia
+(``sliding.step_acceleration_deg_s2``). What else the model misses in the equation of
+motion (a torque on the joint, friction) it reads as payload.
+
 References
 ----------
 .. [1] J.-J. E. Slotine, W. Li, "On the adaptive control of robot manipulators",
@@ -56,6 +65,8 @@ References
    constraints", IEEE Trans. Automatic Control 39(11), 2325-2330, 1994.
 .. [7] K. J. Astrom, B. Wittenmark, "Adaptive Control", 2nd ed., Addison-Wesley,
    1995, ch. 11 (practical issues: saturation and conditional updating).
+.. [8] L. Ljung, "System Identification: Theory for the User", 2nd ed., Prentice Hall,
+   1999, ch. 11 (recursive least squares with forgetting).
 """
 from __future__ import annotations
 
