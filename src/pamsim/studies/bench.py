@@ -6,7 +6,9 @@ rtol 1e-6, command held between control samples) with the laws as plain Python
 Python. Times the same run on the compiled fixed-step path, checks that the two
 agree to 0.01 deg, prints the ratio; also the reference path with the compiled
 laws, for scale. Then times a batch of runs with different parameters on all
-cores and prints runs per second. Everything is measured side by side in one
+cores and prints runs per second. With a C compiler on the machine it builds the same
+run as plain C (:mod:`pamsim.studies.c_bench`, one thread) and prints the ratios of the
+compiled path and of the batch to it. Everything is measured side by side in one
 invocation; absolute times depend on the machine and its load.
 
 The compiled configuration is a step equal to the 1 ms control period and a
@@ -123,7 +125,9 @@ def run_benchmark(batch_runs: int = 1000, repeats: int = 5, time_step: float = 1
                            time_step=time_step, method=method, threads=threads)
     batch_s = time.perf_counter() - started
     second_process_s = second_process_first_result()
+    c_figures = c_benchmark(scenario, time_step, method, repeats, compiled)
     return {
+        **c_figures,
         "speedup_vs_reference": reference_s / compiled_s,
         "second_process_first_result_s": second_process_s,
         "batch_runs_per_s": batch_runs / batch_s,
@@ -146,11 +150,38 @@ def run_benchmark(batch_runs: int = 1000, repeats: int = 5, time_step: float = 1
     }
 
 
+def c_benchmark(scenario, time_step: float, method: str, repeats: int, compiled) -> dict:
+    """The same run as plain C (:mod:`pamsim.studies.c_bench`), built here: its time, how far
+    its angles are from the compiled run's, the compiler; ``c_s`` None without a compiler."""
+    from pamsim.run.simulation import prepare_closed_loop, resolve_method
+    from pamsim.studies.c_bench import compiler, time_c
+
+    if compiler() is None:
+        return {"c_s": None, "c_note": "no C compiler found (set CC, or install cc)"}
+    run = prepare_closed_loop(scenario.plant, scenario.controller, scenario.reference,
+                              duration=scenario.simulation.duration_s, time_step=time_step)
+    timing = time_c(run, resolve_method(method), repeats=repeats)
+    return {"c_s": timing.seconds, "c_compiler": timing.compiler,
+            "c_max_angle_diff_deg": float(np.max(np.abs(np.degrees(
+                timing.theta - compiled["theta"]))))}
+
+
 def format_report(figures: dict) -> str:
     """Human-readable lines of :func:`run_benchmark`'s figures."""
     f = figures
     ref = f["reference_s"]
     verdict = "agree" if f["agrees"] else "DISAGREE"
+    if f.get("c_s") is None:
+        c_lines = [f"plain C: {f.get('c_note', 'not run')}"]
+    else:
+        c_runs = 1.0 / f["c_s"]
+        c_lines = [
+            f"plain C, the same run ({f['compiled_method']}, {f['c_compiler']}, one thread): "
+            f"{f['c_s'] * 1e3:.2f} ms; angles to {f['c_max_angle_diff_deg']:.2g} deg of the "
+            "compiled path's",
+            f"  compiled path / C, one run: {f['compiled_s'] / f['c_s']:.2f}x the time; batch "
+            f"on {f['threads']} threads / one C thread: {f['batch_runs_per_s'] / c_runs:.2f}x "
+            f"the runs per second ({c_runs:.0f} runs/s)"]
     return "\n".join([
         "10 s sine tracking scenario",
         f"  reference path, solve_ivp RK45 rtol 1e-6, laws in plain Python: {ref:.3f} s",
@@ -168,6 +199,7 @@ def format_report(figures: dict) -> str:
         f"{f['batch_runs_per_s']:.0f} runs/s ({f['batch_failed']} failed)",
         f"a second process, from import to its first 10 s result (kernels from the disk cache): "
         f"{f['second_process_first_result_s']:.2f} s",
+        *c_lines,
     ])
 
 
