@@ -598,3 +598,28 @@ def test_a_sweep_runs_a_plant_scenario(lift):
         'kind = "grid"\nscenario = "lift.toml"\n[[parameters]]\nname = "reference.y.low"\n'
         'values = [1.0]\n', encoding="utf-8")
     assert main(["check", str(folder / "lift_bad.toml")]) != 0
+
+
+def test_the_page_takes_a_plant_of_your_own(lift):
+    """``pamsim app`` on the page's lift.toml: the plant page, its fields the parameter set's
+    top-level numbers, no stick figure (the toy plant draws none), the run the scenario's."""
+    pytest.importorskip("bokeh")
+    from bokeh.core.validation.check import check_integrity
+    from bokeh.document import Document
+
+    from pamsim.app.page import build_document
+    from pamsim.app.plant_page import PlantPage
+    from pamsim.scenarios.plant import load_plant_scenario
+
+    folder, _ = lift
+    scenario = load_plant_scenario(folder / "lift.toml")
+    doc = Document()
+    page = build_document(doc, scenario)
+    assert isinstance(page, PlantPage) and page.frames is None
+    issues = check_integrity(doc.models)
+    assert issues.error == [] and issues.warning == []
+    fields = {name for name, info in type(scenario.plant).model_fields.items()
+              if info.annotation in (float, int)}
+    assert set(page.session.plant_paths) == {f"plant.{name}" for name in fields}
+    assert page.session.current.metrics == scenario.run().metrics()
+    assert [ylabel for ylabel, _ in page.panels][:2] == ["x [mm]", "error [mm]"]
