@@ -251,9 +251,11 @@ class Tab:
     the server do not count as the user's changes (:meth:`sync`), and files reach the
     browser through the ``download`` source (:meth:`_download`).
 
-    A page calls :meth:`_start_tab` first, and defines ``session`` (with ``snapshot``),
-    ``_show_outcome(outcome, columns)``, ``_show_problems(lines)`` and ``_show_summary()``;
-    :meth:`_compute` is its evaluation of a scenario dict in a worker thread.
+    A page calls :meth:`_start_tab` first, and defines ``session`` (with ``snapshot`` and
+    ``current``), ``rows`` and ``_shown`` (its controls, and those on show), ``controls``
+    (their grid), ``general_error``, ``_show_outcome(outcome, columns)`` and
+    ``_show_summary()``; :meth:`_compute` is its evaluation of a scenario dict in a worker
+    thread. Problems are shown under the controls they name (:meth:`_show_problems`).
     """
 
     def _start_tab(self, doc: Document, runs: RunPool | None):
@@ -270,6 +272,66 @@ class Tab:
         self.download.js_on_change("data", CustomJS(args={"source": self.download},
                                                     code=DOWNLOAD_JS))
         self._downloads = 0
+
+    def _layout_controls(self, items=None):
+        """Place ``items`` (default: those placed last) in the grid, one line each, a control's
+        message on the line under it."""
+        if items is None:
+            items = self._items
+        self._items = items
+        lines = [self.general_error] if self.general_error is not None else []
+        for item in items:
+            if isinstance(item, (NumberRow, ChoiceRow)):
+                lines.append(item.cells)
+                if item.error is not None:
+                    lines.append(item.error)
+            else:
+                lines.append(item)
+        children = []
+        for line, cells in enumerate(lines):
+            if isinstance(cells, tuple) and len(cells) > 1:
+                children += [(cell, line, k) for k, cell in enumerate(cells)]
+            else:
+                cell = cells[0] if isinstance(cells, tuple) else cells
+                children.append((cell, line, 0, 1, 3))
+        if children != list(self.controls.children):
+            self.controls.children = children
+
+    def shown(self, path: str) -> bool:
+        """Whether the control of scenario field ``path`` is on the page now."""
+        return any(r.path == path for r in self._shown)
+
+    def _show_problems(self, problems: list[str]):
+        shown = {r.path: r for r in self._shown}
+        by_target: dict[str | None, list[str]] = {}
+        for problem in problems:
+            by_target.setdefault(problem_target(problem, shown), []).append(problem)
+        relayout = False
+        for control_row in self.rows.values():
+            lines = by_target.get(control_row.path, []) if control_row.path in shown else []
+            if lines and control_row.error is None:
+                control_row.error = _message_div(f"error:{control_row.path}")
+                relayout = True
+            if control_row.error is not None:
+                _set_message(control_row.error, lines)
+        general = by_target.get(None, [])
+        if general and self.general_error is None:
+            self.general_error = _message_div("error:general")
+            relayout = True
+        if self.general_error is not None:
+            _set_message(self.general_error, general)
+        if relayout:
+            self._layout_controls()
+        run = self.session.current
+        self._stale = bool(problems)
+        if problems:
+            shown_run = f"the plots show run {run.number}" if run else "nothing to plot yet"
+            self._status = f"Not run: {len(problems)} problem(s) in the scenario; {shown_run}."
+        elif run is not None:
+            s = run.scenario.simulation
+            self._status = (f"Run {run.number}: {s.duration_s:g} s simulated in "
+                            f"{1e3 * run.seconds:.0f} ms ({s.method}, step "
+                            f"{1e3 * s.time_step_s:g} ms).")
 
     def _compute(self, data: dict):
         """``(Outcome, columns)`` of scenario dict ``data`` (in a worker thread)."""
@@ -535,34 +597,6 @@ class Page(Tab):
         self._shown = [item for item in items if isinstance(item, (NumberRow, ChoiceRow))]
         self._layout_controls(items)
 
-    def _layout_controls(self, items=None):
-        """Place ``items`` (default: those placed last) in the grid, one line each, a control's
-        message on the line under it."""
-        if items is None:
-            items = self._items
-        self._items = items
-        lines = [self.general_error] if self.general_error is not None else []
-        for item in items:
-            if isinstance(item, (NumberRow, ChoiceRow)):
-                lines.append(item.cells)
-                if item.error is not None:
-                    lines.append(item.error)
-            else:
-                lines.append(item)
-        children = []
-        for line, cells in enumerate(lines):
-            if isinstance(cells, tuple) and len(cells) > 1:
-                children += [(cell, line, k) for k, cell in enumerate(cells)]
-            else:
-                cell = cells[0] if isinstance(cells, tuple) else cells
-                children.append((cell, line, 0, 1, 3))
-        if children != list(self.controls.children):
-            self.controls.children = children
-
-    def shown(self, path: str) -> bool:
-        """Whether the control of scenario field ``path`` is on the page now."""
-        return any(r.path == path for r in self._shown)
-
     def changed(self, path: str, value):
         """A control changed: record it and simulate soon (changes coalesce)."""
         try:
@@ -612,38 +646,6 @@ class Page(Tab):
             self.x_range.update(start=0.0, end=end, reset_start=0.0, reset_end=end)
         self._draw("current")
         self._show_summary()
-
-    def _show_problems(self, problems: list[str]):
-        shown = {r.path: r for r in self._shown}
-        by_target: dict[str | None, list[str]] = {}
-        for problem in problems:
-            by_target.setdefault(problem_target(problem, shown), []).append(problem)
-        relayout = False
-        for control_row in self.rows.values():
-            lines = by_target.get(control_row.path, []) if control_row.path in shown else []
-            if lines and control_row.error is None:
-                control_row.error = _message_div(f"error:{control_row.path}")
-                relayout = True
-            if control_row.error is not None:
-                _set_message(control_row.error, lines)
-        general = by_target.get(None, [])
-        if general and self.general_error is None:
-            self.general_error = _message_div("error:general")
-            relayout = True
-        if self.general_error is not None:
-            _set_message(self.general_error, general)
-        if relayout:
-            self._layout_controls()
-        run = self.session.current
-        self._stale = bool(problems)
-        if problems:
-            shown_run = f"the plots show run {run.number}" if run else "nothing to plot yet"
-            self._status = f"Not run: {len(problems)} problem(s) in the scenario; {shown_run}."
-        elif run is not None:
-            s = run.scenario.simulation
-            self._status = (f"Run {run.number}: {s.duration_s:g} s simulated in "
-                            f"{1e3 * run.seconds:.0f} ms ({s.method}, step "
-                            f"{1e3 * s.time_step_s:g} ms).")
 
     def _show_summary(self):
         """The status line and warnings over the metrics table (greyed while the scenario is

@@ -55,8 +55,6 @@ from pamsim.app.page import (
     NumberRow,
     Tab,
     _heading,
-    _message_div,
-    _set_message,
 )
 from pamsim.app.plant_session import (
     PlantSession,
@@ -68,7 +66,7 @@ from pamsim.app.plant_session import (
     signal_labels,
 )
 from pamsim.app.runs import RunPool, compute_run
-from pamsim.app.session import Outcome, plot_data, problem_target
+from pamsim.app.session import Outcome, plot_data
 
 COLOURS = ("#1f77b4", "#d62728", "#2ca02c", "#ff7f0e", "#9467bd", "#8c564b", "#e377c2",
            "#17becf")
@@ -269,32 +267,6 @@ class PlantPage(Tab):
         self._shown = [item for item in items if isinstance(item, (NumberRow, ChoiceRow))]
         self._layout_controls(items)
 
-    def _layout_controls(self, items=None):
-        if items is None:
-            items = self._items
-        self._items = items
-        lines = [self.general_error] if self.general_error is not None else []
-        for item in items:
-            if isinstance(item, (NumberRow, ChoiceRow)):
-                lines.append(item.cells)
-                if item.error is not None:
-                    lines.append(item.error)
-            else:
-                lines.append(item)
-        children = []
-        for line, cells in enumerate(lines):
-            if isinstance(cells, tuple) and len(cells) > 1:
-                children += [(cell, line, k) for k, cell in enumerate(cells)]
-            else:
-                cell = cells[0] if isinstance(cells, tuple) else cells
-                children.append((cell, line, 0, 1, 3))
-        if children != list(self.controls.children):
-            self.controls.children = children
-
-    def shown(self, path: str) -> bool:
-        """Whether the control of scenario field ``path`` is on the page now."""
-        return any(r.path == path for r in self._shown)
-
     def changed(self, path: str, value):
         """A control changed: record it and simulate soon."""
         try:
@@ -346,38 +318,6 @@ class PlantPage(Tab):
         self.source.data = plot_data(signals, self.window)
         self._show_frames(columns)
         self._show_summary()
-
-    def _show_problems(self, problems: list[str]):
-        shown = {r.path: r for r in self._shown}
-        by_target: dict[str | None, list[str]] = {}
-        for problem in problems:
-            by_target.setdefault(problem_target(problem, shown), []).append(problem)
-        relayout = False
-        for control_row in self.rows.values():
-            lines = by_target.get(control_row.path, []) if control_row.path in shown else []
-            if lines and control_row.error is None:
-                control_row.error = _message_div(f"error:{control_row.path}")
-                relayout = True
-            if control_row.error is not None:
-                _set_message(control_row.error, lines)
-        general = by_target.get(None, [])
-        if general and self.general_error is None:
-            self.general_error = _message_div("error:general")
-            relayout = True
-        if self.general_error is not None:
-            _set_message(self.general_error, general)
-        if relayout:
-            self._layout_controls()
-        run = self.session.current
-        self._stale = bool(problems)
-        if problems:
-            shown_run = f"the plots show run {run.number}" if run else "nothing to plot yet"
-            self._status = f"Not run: {len(problems)} problem(s) in the scenario; {shown_run}."
-        elif run is not None:
-            s = run.scenario.simulation
-            self._status = (f"Run {run.number}: {s.duration_s:g} s simulated in "
-                            f"{1e3 * run.seconds:.0f} ms ({s.method}, step "
-                            f"{1e3 * s.time_step_s:g} ms).")
 
     def _show_summary(self):
         """Status line over the metrics table: per coordinate and ``all``, and the air."""

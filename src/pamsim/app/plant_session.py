@@ -17,7 +17,6 @@ Plain Python (no Bokeh), so that it can be tested on its own.
 from __future__ import annotations
 
 import copy
-import dataclasses
 import io
 import time
 import typing
@@ -27,7 +26,7 @@ import numpy as np
 from pydantic import BaseModel
 
 from pamsim.app.controls import _controller_label, numeric_fields
-from pamsim.app.session import Outcome, file_stem, run_size_problem
+from pamsim.app.session import Outcome, RunBook, file_stem, run_size_problem
 from pamsim.config_io import ConfigError
 from pamsim.run.simulation import SimulationError
 from pamsim.shapes import (
@@ -255,7 +254,7 @@ def figure_extent(frames: dict) -> tuple[float, float, float, float]:
 # ------------------------------------------------------------------ the session
 
 
-class PlantSession:
+class PlantSession(RunBook):
     """The plant scenario a tab edits and its last valid run.
 
     Parameters
@@ -439,24 +438,7 @@ class PlantSession:
         return Outcome(PlantRun(0, scenario, result, metrics, air,
                                 time.perf_counter() - started))
 
-    def accept(self, outcome: Outcome) -> Outcome:
-        """Make a computed run the :attr:`current` one, numbered; problems pass through."""
-        if outcome.run is None:
-            return outcome
-        self._runs += 1
-        self.current = dataclasses.replace(outcome.run, number=self._runs)
-        return Outcome(self.current)
-
-    def evaluate(self) -> Outcome:
-        """Validate and simulate the edited scenario; on success it becomes :attr:`current`."""
-        return self.accept(self.compute(self.snapshot()))
-
     # the downloads: made in memory from the current run, never from a file
-
-    def require_run(self) -> PlantRun:
-        if self.current is None:
-            raise ValueError("no valid run yet: correct the scenario first")
-        return self.current
 
     def scenario_toml(self) -> tuple[str, str]:
         """``(file name, text)`` of the current run's scenario, every parameter written out."""

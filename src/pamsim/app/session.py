@@ -179,7 +179,32 @@ def file_stem(name: str) -> str:
     return re.sub(r"[^A-Za-z0-9_-]+", "_", name).strip("_")[:60] or "scenario"
 
 
-class Session:
+class RunBook:
+    """A tab's runs: the :attr:`current` one, numbered as they are accepted. A session defines
+    ``snapshot()`` (the scenario dict to run) and ``compute(data)`` (its evaluation)."""
+
+    current = None
+    _runs = 0
+
+    def accept(self, outcome: Outcome) -> Outcome:
+        """Make a computed run the :attr:`current` one, numbered; problems pass through."""
+        if outcome.run is None:
+            return outcome
+        self._runs += 1
+        self.current = dataclasses.replace(outcome.run, number=self._runs)
+        return Outcome(self.current)
+
+    def evaluate(self) -> Outcome:
+        """Validate and simulate the edited scenario; on success it becomes :attr:`current`."""
+        return self.accept(self.compute(self.snapshot()))
+
+    def require_run(self):
+        if self.current is None:
+            raise ValueError("no valid run yet: correct the scenario first")
+        return self.current
+
+
+class Session(RunBook):
     """The scenario a tab edits, its last valid run and its pinned run.
 
     Parameters
@@ -307,18 +332,6 @@ class Session:
         return Outcome(Run(0, scenario, result, metrics, air_use(result), seconds,
                            tuple(run_warnings(scenario, result))))
 
-    def accept(self, outcome: Outcome) -> Outcome:
-        """Make a computed run the :attr:`current` one, numbered; problems pass through."""
-        if outcome.run is None:
-            return outcome
-        self._runs += 1
-        self.current = dataclasses.replace(outcome.run, number=self._runs)
-        return Outcome(self.current)
-
-    def evaluate(self) -> Outcome:
-        """Validate and simulate the edited scenario; on success it becomes :attr:`current`."""
-        return self.accept(self.compute(self.snapshot()))
-
     def pin(self) -> Run | None:
         """Keep the current run to compare the next ones against."""
         self.pinned = self.current
@@ -340,12 +353,6 @@ class Session:
         run = self.require_run()
         text = run.result.to_pandas().to_csv(index=False, float_format="%.9g")
         return f"{file_stem(run.scenario.name)}_timeseries.csv", text
-
-    def require_run(self) -> Run:
-        if self.current is None:
-            raise ValueError("no valid run yet: correct the scenario first")
-        return self.current
-
 
 def metric_texts(run: Run | None) -> dict[str, str]:
     """The metrics as the page shows them, by row: RMSE, max error, NRMSE, air use."""
